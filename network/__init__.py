@@ -1,0 +1,1 @@
+"""Network emulation in simulation time: schedules (pure) and the Zenoh relay."""

@@ -1,0 +1,66 @@
+"""Decentralised coordination law of one vehicle as an FMI 2.0 co-simulation FMU.
+
+Inputs: own gamma and, per neighbour slot j, the received gamma_j and a valid flag
+(set by the master from the network: valid means a fresh message is present).
+Output: v_r.  v_r has direct feed-through: it is computed when read, from the inputs
+set at this communication point, so a Gauss-Seidel master gets v_r(t_k) from gamma(t_k).
+"""
+from __future__ import annotations
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+
+try:
+    import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
+except ImportError:  # in the source tree
+    from fmus import physics
+from cpf_fmu_support import guarded, integer_parameter, real_output, real_parameter
+
+coordination = physics.coordination
+MAX_NEIGHBOURS = 16  # slots; unused slots stay invalid
+
+
+class CpfCoordination(Fmi2Slave):
+    author = "cpf-cosim"
+    description = ("Coordination law of Ghabcheloo et al. 2009 for one vehicle: eq. 5.1, 6.1 "
+                   "(K = k D^-1) or 6.9 (corrected form, see fmus/physics/coordination.py)")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        integer_parameter(self, "law", 69, "coordination law: 51 = eq 5.1, 61 = eq 6.1, 69 = eq 6.9")
+        real_parameter(self, "k", 0.1, "coordination gain k [1/s]")
+        real_parameter(self, "v_L", 0.5, "nominal formation speed v_L [1/s]")
+        real_parameter(self, "tau", 0.0, "delay the law assumes, for v_L* = v_L/(1 + k tau) [s]")
+        self.gamma = 0.0
+        self.register_variable(Real("gamma", causality=Fmi2Causality.input,
+                                    variability=Fmi2Variability.continuous,
+                                    description="own coordination state gamma_i [1]"))
+        self.nbr_gamma = [0.0] * MAX_NEIGHBOURS
+        self.nbr_valid = [False] * MAX_NEIGHBOURS
+        for j in range(MAX_NEIGHBOURS):
+            self.register_variable(Real(
+                f"nbr{j + 1}_gamma", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=f"gamma received from neighbour slot {j + 1} [1]", start=0.0,
+                getter=lambda j=j: self.nbr_gamma[j],
+                setter=lambda value, j=j: self.nbr_gamma.__setitem__(j, value)))
+            self.register_variable(Boolean(
+                f"nbr{j + 1}_valid", causality=Fmi2Causality.input, variability=Fmi2Variability.discrete,
+                description=f"a fresh message from neighbour slot {j + 1} is present", start=False,
+                getter=lambda j=j: self.nbr_valid[j],
+                setter=lambda value, j=j: self.nbr_valid.__setitem__(j, bool(value))))
+        real_output(self, "v_r", "reference speed v_r [1/s]", getter=self._v_r)
+        self.register_variable(Integer("n_present", causality=Fmi2Causality.output,
+                                       variability=Fmi2Variability.discrete, initial=Fmi2Initial.exact,
+                                       description="number of neighbours present now",
+                                       getter=lambda: sum(self.nbr_valid)))
+
+    def _v_r(self) -> float:
+        return coordination.reference_speed(self.law, self.gamma, self.nbr_gamma, self.nbr_valid,
+                                            self.k, self.v_L, self.tau)
+
+    @guarded
+    def exit_initialization_mode(self):
+        if self.law not in coordination.LAWS.values():
+            raise ValueError(f"law: expected one of 51, 61, 69 (eqs 5.1, 6.1, 6.9), got {self.law}")
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        return True  # a static law: nothing to integrate

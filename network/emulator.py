@@ -1,0 +1,521 @@
+"""The network emulator: a Zenoh relay that delivers messages in simulation time.
+
+The emulator knows messages, links and schedules, never FMUs or vehicles. Every
+participant (a :class:`Port`) publishes one message per step; the
+:class:`Emulator` decides each directed link with the :class:`NetworkPlan` and
+republishes the delivered messages to their receivers, stamped with the step
+they are due at. Nothing here reads the wall clock to decide anything: wall
+time only bounds how long we wait for a message before calling it lost.
+
+Key space of one run (``<run_id>``, ``<src>``, ``<dst>``, ``<name>`` are single
+key chunks); payloads are little-endian ``struct`` formats:
+
+========================================  =======  ==============================================
+key                                       payload  meaning
+========================================  =======  ==============================================
+``cpf/<run_id>/net/tx/<src>``             ``<qd``  (send_step, value): src's message of send_step
+``cpf/<run_id>/net/rx/<dst>/<src>``       ``<qqd`` (send_step, deliver_step, value): delivered
+``cpf/<run_id>/net/clock``                ``<q``   watermark W: every delivery with
+                                                   deliver_step <= W has been published
+``cpf/<run_id>/net/hello/<name>``         empty    handshake: port <name> asks to join
+``cpf/<run_id>/net/ack/<name>``           empty    handshake: the emulator answers <name>
+========================================  =======  ==============================================
+
+Ordering: one Zenoh session sends everything over one reliable link with one
+priority, so a receiver sees samples in publication order, across keys too.
+Hence a port that has seen clock W also has every rx sample due by W in its
+channel, and the handshake can rely on declaration order:
+
+- a port declares rx and clock subscribers *before* its ack subscriber, so an
+  ack arriving proves the emulator already routes rx/clock to it;
+- the emulator declares its tx subscriber *before* its hello subscriber, and a
+  port only says hello once its tx publisher has a match, so a hello arriving
+  proves the port's tx reaches the emulator.
+
+Watermark: a sender sends every step from step 0, in order, so once the
+emulator has processed step ``L_s`` of every sender s, no future delivery can
+be due before ``min_s L_s + 1 + min_delay``: ``W = min_s L_s + min_delay``
+(``L_s = -1`` before the first message). With a delay of at least one step W
+runs ahead of the receivers and nobody waits; with zero delay every step costs
+one loopback round trip.
+"""
+
+from __future__ import annotations
+
+import heapq
+import struct
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import zenoh
+
+from network.schedule import Link, NetworkPlan, decide_link
+from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
+
+TX = struct.Struct("<qd")
+RX = struct.Struct("<qqd")
+CLOCK = struct.Struct("<q")
+
+# Big enough that a receiver never fills a channel between two polls: a full
+# FIFO channel blocks the Zenoh thread feeding it, and with BLOCK congestion
+# control that would stall the publisher too.
+CHANNEL_CAPACITY = 1 << 16
+HELLO_PERIOD_S = 0.005
+_SPIN_POLLS = 200  # polls with sleep(0) before falling back to 50 us sleeps
+_FORBIDDEN_IN_CHUNK = set("/*$?#")
+
+
+class NetworkTimeout(TimeoutError):
+    """A message or handshake did not arrive in time; the message says who and which step."""
+
+
+class NetworkProtocolError(RuntimeError):
+    """A participant broke the protocol (unknown sender, a step skipped or repeated)."""
+
+
+@dataclass(frozen=True, slots=True)
+class MessageRecord:
+    """Fate of one message on one directed link."""
+
+    send_step: int
+    src: str
+    dst: str
+    value: float
+    delivered: bool
+    deliver_step: int | None
+
+
+def _chunk(name: str, what: str) -> str:
+    if not name or _FORBIDDEN_IN_CHUNK & set(name):
+        raise ValueError(f"{what} must be a non-empty key chunk without any of '/*$?#', got {name!r}")
+    return name
+
+
+def key_tx(run_id: str, src: str) -> str:
+    return f"cpf/{run_id}/net/tx/{src}"
+
+
+def key_rx(run_id: str, dst: str, src: str) -> str:
+    return f"cpf/{run_id}/net/rx/{dst}/{src}"
+
+
+def key_clock(run_id: str) -> str:
+    return f"cpf/{run_id}/net/clock"
+
+
+def key_hello(run_id: str, name: str) -> str:
+    return f"cpf/{run_id}/net/hello/{name}"
+
+
+def key_ack(run_id: str, name: str) -> str:
+    return f"cpf/{run_id}/net/ack/{name}"
+
+
+def _publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    # BLOCK: DROP (the default) loses samples under load; a lost message would
+    # silently change the experiment.
+    return session.declare_publisher(
+        key,
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        reliability=zenoh.Reliability.RELIABLE,
+    )
+
+
+def _subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:
+    # A channel polled at step boundaries: no Python callbacks on Zenoh threads.
+    return session.declare_subscriber(key, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
+
+
+def _pause(polls: int) -> None:
+    # Yield first (a loopback hop is ~0.1 ms), then sleep briefly to not burn a core.
+    time.sleep(0 if polls < _SPIN_POLLS else 50e-6)
+
+
+class _Entities:
+    """Declared publishers/subscribers, undeclared in reverse order exactly once."""
+
+    def __init__(self) -> None:
+        self._items: list[Any] = []
+
+    def add(self, entity: Any) -> Any:
+        self._items.append(entity)
+        return entity
+
+    def close(self) -> None:
+        items, self._items = self._items, []
+        for entity in reversed(items):
+            entity.undeclare()
+
+
+class Emulator:
+    """Relays ``tx`` messages to ``rx`` keys according to a :class:`NetworkPlan`."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str,
+        plan: NetworkPlan,
+        senders: Sequence[str],
+        on_record: Callable[[MessageRecord], None],
+    ) -> None:
+        self._run_id = _chunk(run_id, "run_id")
+        self._session = session
+        self._plan = plan
+        self._senders = tuple(senders)
+        if not self._senders:
+            raise ValueError("the emulator needs at least one sender")
+        if len(set(self._senders)) != len(self._senders):
+            raise ValueError(f"duplicate sender names in {self._senders!r}")
+        unknown = [s for s in self._senders if s not in plan.nodes]
+        if unknown:
+            raise ValueError(f"senders {unknown} are not nodes of the plan {plan.nodes}")
+        self._on_record = on_record
+        self._gate = plan.gate
+        self._min_delay = plan.min_delay_steps
+        self._last = {s: -1 for s in self._senders}
+        self._watermark = -1 + self._min_delay
+        self._published: int | None = None
+        self._hellos: set[str] = set()
+        self._entities = _Entities()
+        try:
+            # tx key string -> (src, ((link, dst, rx publisher put), ...)): no parsing in the loop.
+            self._routes: dict[str, tuple[str, tuple[tuple[Link, str, Callable[..., None]], ...]]] = {}
+            for src in self._senders:
+                _chunk(src, "sender name")
+                outs = []
+                for link in plan.out_links(src):
+                    pub = self._entities.add(_publisher(session, key_rx(run_id, link.dst, src)))
+                    outs.append((link, link.dst, pub.put))
+                self._routes[key_tx(run_id, src)] = (src, tuple(outs))
+            self._clock = self._entities.add(_publisher(session, key_clock(run_id)))
+            # Declared before the hello subscriber: see the module docstring.
+            self._tx_sub = self._entities.add(_subscriber(session, key_tx(run_id, "*")))
+            self._hello_sub = self._entities.add(_subscriber(session, key_hello(run_id, "*")))
+        except BaseException:
+            self._entities.close()
+            raise
+
+    @property
+    def watermark(self) -> int:
+        """Every delivery with deliver_step <= watermark has been published."""
+        return self._watermark
+
+    @property
+    def hellos(self) -> frozenset[str]:
+        """Names of the ports that said hello so far."""
+        return frozenset(self._hellos)
+
+    def serve_handshake(self) -> frozenset[str]:
+        """Acknowledge every pending hello; return the names seen so far."""
+        recv = self._hello_sub.try_recv
+        while (sample := recv()) is not None:
+            name = str(sample.key_expr).rsplit("/", 1)[-1]
+            self._hellos.add(name)
+            self._session.put(
+                key_ack(self._run_id, name), b"", congestion_control=zenoh.CongestionControl.BLOCK
+            )
+        return frozenset(self._hellos)
+
+    def await_ports(self, names: Iterable[str], timeout: float = 10.0) -> None:
+        """Serve hellos until every named port said hello (for ports in other processes)."""
+        wanted = set(names)
+        deadline = time.monotonic() + timeout
+        polls = 0
+        while not wanted <= self.serve_handshake():
+            if time.monotonic() > deadline:
+                missing = ", ".join(sorted(wanted - self._hellos))
+                raise NetworkTimeout(f"emulator: no hello from port(s) {missing} within {timeout} s")
+            _pause(polls)
+            polls += 1
+
+    def _drain(self) -> None:
+        recv = self._tx_sub.try_recv
+        routes = self._routes
+        last = self._last
+        gate = self._gate
+        on_record = self._on_record
+        got = False
+        while (sample := recv()) is not None:
+            key = str(sample.key_expr)
+            route = routes.get(key)
+            if route is None:
+                raise NetworkProtocolError(f"emulator: message on {key!r} is not from a sender of this run")
+            src, outs = route
+            send_step, value = TX.unpack(sample.payload.to_bytes())
+            if send_step != last[src] + 1:
+                raise NetworkProtocolError(
+                    f"emulator: sender {src!r} sent step {send_step} after step {last[src]} "
+                    "(every step must be sent once, in order, from step 0)"
+                )
+            last[src] = send_step
+            for link, dst, put in outs:
+                deliver = decide_link(link, gate, send_step)
+                if deliver is None:
+                    on_record(MessageRecord(send_step, src, dst, value, False, None))
+                else:
+                    put(RX.pack(send_step, deliver, value))
+                    on_record(MessageRecord(send_step, src, dst, value, True, deliver))
+            got = True
+        if got:
+            self._watermark = min(last.values()) + self._min_delay
+        if self._published is None or self._watermark > self._published:
+            # Published after the rx samples it covers: same link, so it arrives after them.
+            self._clock.put(CLOCK.pack(self._watermark))
+            self._published = self._watermark
+
+    def pump(self, until_step: int | None = None, timeout: float = 10.0) -> int:
+        """Relay every available message; with ``until_step``, wait until the watermark reaches it.
+
+        Returns the watermark. Raises :class:`NetworkTimeout` naming the senders
+        whose messages are missing if ``until_step`` is not reached within ``timeout`` s.
+        """
+        self._drain()
+        self.serve_handshake()  # a port elsewhere may still be waiting for its ack
+        if until_step is None or self._watermark >= until_step:
+            return self._watermark
+        deadline = time.monotonic() + timeout
+        polls = 0
+        while True:
+            _pause(polls)
+            polls += 1
+            self._drain()
+            if self._watermark >= until_step:
+                return self._watermark
+            if time.monotonic() > deadline:
+                self.serve_handshake()
+                needed = until_step - self._min_delay
+                missing = ", ".join(f"{s} (last step {l})" for s, l in self._last.items() if l < needed)
+                raise NetworkTimeout(
+                    f"emulator: messages of step {needed} missing from sender(s) {missing} "
+                    f"after {timeout} s (needed for watermark >= {until_step})"
+                )
+
+    def close(self) -> None:
+        """Undeclare every publisher and subscriber (idempotent; the session stays open)."""
+        self._entities.close()
+
+
+class Port:
+    """One network participant: sends on ``tx/<name>``, receives deliveries due at a step."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str,
+        name: str,
+        sources: Sequence[str],
+        freshness_steps: int = 1,
+    ) -> None:
+        _chunk(run_id, "run_id")
+        self.name = _chunk(name, "port name")
+        self.sources = tuple(sources)
+        if freshness_steps < 1:
+            raise ValueError(f"freshness_steps must be >= 1, got {freshness_steps}")
+        self._fresh = freshness_steps
+        # rx key string -> src; other sources are not reported.
+        self._src_of = {key_rx(run_id, name, s): s for s in self.sources}
+        self._pending: list[tuple[int, int, str, float]] = []  # heap by deliver_step
+        self._newest: dict[str, tuple[int, int, float]] = {}  # src -> (send, deliver, value)
+        self._clock_w = -(2**63)
+        self._ready = False
+        self._next_hello = 0.0
+        self._entities = _Entities()
+        try:
+            self._tx = self._entities.add(_publisher(session, key_tx(run_id, name)))
+            self._tx_put = self._tx.put
+            self._hello = self._entities.add(_publisher(session, key_hello(run_id, name)))
+            self._rx_sub = self._entities.add(_subscriber(session, key_rx(run_id, name, "*")))
+            self._clock_sub = self._entities.add(_subscriber(session, key_clock(run_id)))
+            # Declared last: see the module docstring.
+            self._ack_sub = self._entities.add(_subscriber(session, key_ack(run_id, name)))
+        except BaseException:
+            self._entities.close()
+            raise
+
+    @property
+    def ready(self) -> bool:
+        """True once the handshake with the emulator completed."""
+        return self._ready
+
+    def handshake_poll(self) -> bool:
+        """One non-blocking round of the hello/ack exchange; True once acknowledged."""
+        if self._ready:
+            return True
+        if self._ack_sub.try_recv() is not None:
+            self._ready = True
+            return True
+        now = time.monotonic()
+        if now >= self._next_hello and self._tx.matching_status:
+            self._hello.put(b"")
+            self._next_hello = now + HELLO_PERIOD_S
+        return False
+
+    def handshake(self, timeout: float = 10.0) -> None:
+        """Say hello until the emulator acknowledges (for an emulator in another process)."""
+        deadline = time.monotonic() + timeout
+        polls = 0
+        while not self.handshake_poll():
+            if time.monotonic() > deadline:
+                raise NetworkTimeout(f"port {self.name!r}: no ack from the emulator within {timeout} s")
+            _pause(polls)
+            polls += 1
+
+    def send(self, step: int, value: float) -> None:
+        """Publish this port's value of ``step`` (every step from 0, in order)."""
+        self._tx_put(TX.pack(step, value))
+
+    def _poll_clock(self) -> None:
+        recv = self._clock_sub.try_recv
+        while (sample := recv()) is not None:
+            (w,) = CLOCK.unpack(sample.payload.to_bytes())
+            if w > self._clock_w:
+                self._clock_w = w
+
+    def receive(self, step: int, timeout: float = 10.0) -> dict[str, tuple[float, int]]:
+        """``{src: (value, send_step)}`` of the sources with a fresh delivery at ``step``.
+
+        Waits until the emulator's watermark reaches ``step`` (raises
+        :class:`NetworkTimeout` after ``timeout`` s). For each source the newest
+        delivered message (by send_step) with deliver_step <= step is kept; it is
+        reported while ``step - deliver_step < freshness_steps``.
+        """
+        self._poll_clock()  # always: an undrained channel would eventually stall the emulator
+        if self._clock_w < step:
+            deadline = time.monotonic() + timeout
+            polls = 0
+            while True:
+                _pause(polls)
+                polls += 1
+                self._poll_clock()
+                if self._clock_w >= step:
+                    break
+                if time.monotonic() > deadline:
+                    raise NetworkTimeout(
+                        f"port {self.name!r}: no clock >= step {step} from the emulator within "
+                        f"{timeout} s (last watermark seen: {self._clock_w})"
+                    )
+        # Rx after clock: every delivery due by the watermark is already in the channel.
+        pending = self._pending
+        src_of = self._src_of
+        recv = self._rx_sub.try_recv
+        while (sample := recv()) is not None:
+            src = src_of.get(str(sample.key_expr))
+            if src is not None:
+                send_step, deliver_step, value = RX.unpack(sample.payload.to_bytes())
+                heapq.heappush(pending, (deliver_step, send_step, src, value))
+        newest = self._newest
+        while pending and pending[0][0] <= step:
+            deliver_step, send_step, src, value = heapq.heappop(pending)
+            cur = newest.get(src)
+            if cur is None or send_step > cur[0]:
+                newest[src] = (send_step, deliver_step, value)
+        fresh = self._fresh
+        return {
+            src: (value, send_step)
+            for src, (send_step, deliver_step, value) in newest.items()
+            if 0 <= step - deliver_step < fresh
+        }
+
+    def close(self) -> None:
+        """Undeclare every publisher and subscriber (idempotent; the session stays open)."""
+        self._entities.close()
+
+
+def connect_all(emulator: Emulator, ports: Iterable[Port], timeout: float = 10.0) -> None:
+    """Handshake in one thread: afterwards every port's tx reaches the emulator and back."""
+    pending = list(ports)
+    deadline = time.monotonic() + timeout
+    polls = 0
+    while True:
+        emulator.serve_handshake()
+        pending = [p for p in pending if not p.handshake_poll()]
+        if not pending:
+            return
+        if time.monotonic() > deadline:
+            names = ", ".join(p.name for p in pending)
+            raise NetworkTimeout(f"handshake: port(s) {names} not acknowledged within {timeout} s")
+        _pause(polls)
+        polls += 1
+
+
+class InProcessNetwork:
+    """Emulator and one port per plan node in this process, each on its own Zenoh session.
+
+    The emulator's session listens on ``tcp/127.0.0.1:<free port>`` (attribute
+    ``endpoint``) and every port's session connects to it: a star, so it works
+    with gossip off. Use as a context manager; everything is undeclared and
+    closed on exit, also after errors.
+    """
+
+    def __init__(
+        self,
+        run_id: str,
+        plan: NetworkPlan,
+        on_record: Callable[[MessageRecord], None],
+        freshness_steps: int = 1,
+        timeout: float = 10.0,
+    ) -> None:
+        self.run_id = run_id
+        self.plan = plan
+        self.timeout = timeout
+        self.ports: dict[str, Port] = {}
+        self._stack = ExitStack()
+        try:
+            self.session, self.endpoint = self._open_listener()
+            self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record)
+            self._stack.callback(self.emulator.close)
+            for name in plan.nodes:
+                session = zenoh.open(peer_config(connect=[self.endpoint]))
+                self._stack.callback(session.close)
+                port = Port(session, run_id, name, plan.in_sources(name), freshness_steps)
+                self._stack.callback(port.close)
+                self.ports[name] = port
+            connect_all(self.emulator, self.ports.values(), timeout)
+        except BaseException:
+            self._stack.close()
+            raise
+
+    def _open_listener(self) -> tuple[zenoh.Session, str]:
+        # free_tcp_port() can race with another process: retry on a fresh port.
+        for attempt in range(3):
+            endpoint = loopback_endpoint(free_tcp_port())
+            try:
+                session = zenoh.open(peer_config(listen=[endpoint]))
+            except zenoh.ZError:
+                if attempt == 2:
+                    raise
+                continue
+            self._stack.callback(session.close)
+            return session, endpoint
+        raise AssertionError("unreachable")
+
+    def exchange(self, step: int, values: Mapping[str, float]) -> dict[str, dict[str, tuple[float, int]]]:
+        """Send every port's value of ``step``, relay, and return ``{dst: {src: (value, send_step)}}``."""
+        if len(values) != len(self.ports) or not all(name in values for name in self.ports):
+            # Checked before sending: a partial step would desynchronise the senders.
+            missing = sorted(set(self.ports) - set(values))
+            extra = sorted(set(values) - set(self.ports))
+            raise ValueError(f"exchange at step {step}: missing values for {missing}, unknown ports {extra}")
+        for name, port in self.ports.items():
+            port.send(step, values[name])
+        self.emulator.pump(until_step=step, timeout=self.timeout)
+        return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
+
+    def close(self) -> None:
+        """Undeclare everything and close every session (idempotent)."""
+        self._stack.close()
+
+    def __enter__(self) -> InProcessNetwork:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

@@ -1,0 +1,329 @@
+"""The Zenoh network emulator on 127.0.0.1: deliveries, watermark, handshake, timeouts."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import struct
+import subprocess
+import sys
+import textwrap
+import time
+import uuid
+from pathlib import Path
+import pytest
+import zenoh
+
+from network.emulator import (
+    Emulator,
+    InProcessNetwork,
+    MessageRecord,
+    NetworkProtocolError,
+    NetworkTimeout,
+    Port,
+    connect_all,
+    key_rx,
+)
+from network.schedule import NetworkPlan, plan_from_config
+from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
+
+REPO = Path(__file__).resolve().parents[1]
+NODES = ("auv1", "auv2", "auv3")
+H = 0.1
+STEPS = 300
+
+Delivery = tuple[str, str, int, int]  # (src, dst, send_step, deliver_step)
+
+
+def paper_plan(delay: float = 5.0, gate: str = "receive") -> NetworkPlan:
+    cfg = {
+        "topology": [["auv1", "auv2"], ["auv2", "auv3"]],
+        "delay": delay,
+        "gate": gate,
+        "outage": {"period": 10.0, "fraction_down": 0.75, "phase": 0.0},
+    }
+    return plan_from_config(cfg, NODES, H)
+
+
+def run_id() -> str:
+    return f"test-{uuid.uuid4().hex[:8]}"
+
+
+def random_values(seed: int, n: int) -> dict[str, list[float]]:
+    """Arbitrary finite doubles (all bit patterns but NaN/inf): bit-exactness must hold for all."""
+    rng = random.Random(seed)
+
+    def one() -> float:
+        while True:
+            x = struct.unpack("<d", rng.getrandbits(64).to_bytes(8, "little"))[0]
+            if math.isfinite(x):
+                return x
+
+    return {name: [one() for _ in range(n)] for name in NODES}
+
+
+def predicted(plan: NetworkPlan, steps: int) -> set[Delivery]:
+    out = set()
+    for (src, dst) in plan.links:
+        for s in range(steps):
+            d = plan.decide(src, dst, s)
+            if d is not None:
+                out.add((src, dst, s, d))
+    return out
+
+
+def run_lockstep(
+    net: InProcessNetwork, values: dict[str, list[float]], steps: int
+) -> set[Delivery]:
+    """Drive ``steps`` exchanges; return what the ports saw, checking values bit-exactly."""
+    seen: set[Delivery] = set()
+    for k in range(steps):
+        out = net.exchange(k, {name: values[name][k] for name in NODES})
+        for dst, got in out.items():
+            for src, (value, send_step) in got.items():
+                assert struct.pack("<d", value) == struct.pack("<d", values[src][send_step])
+                seen.add((src, dst, send_step, k))
+    return seen
+
+
+def check_records(plan: NetworkPlan, records: list[MessageRecord], steps: int) -> set[Delivery]:
+    """One record per link per sent step, matching plan.decide; return the delivered ones."""
+    keys = [(r.src, r.dst, r.send_step) for r in records]
+    assert len(keys) == len(set(keys)), "duplicate records"
+    assert set(keys) == {(s, d, k) for (s, d) in plan.links for k in range(steps)}
+    for r in records:
+        assert r.deliver_step == plan.decide(r.src, r.dst, r.send_step)
+        assert r.delivered == (r.deliver_step is not None)
+    return {(r.src, r.dst, r.send_step, r.deliver_step) for r in records if r.delivered}  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(("delay", "gate"), [(5.0, "receive"), (5.0, "send"), (0.0, "receive")])
+def test_deliveries_through_zenoh_match_the_plan(delay: float, gate: str) -> None:
+    plan = paper_plan(delay, gate)
+    values = random_values(1, STEPS)
+    records: list[MessageRecord] = []
+    with InProcessNetwork(run_id(), plan, records.append, timeout=5.0) as net:
+        seen = run_lockstep(net, values, STEPS)
+        # Flush: every sent step processed, so the records are complete.
+        net.emulator.pump(until_step=STEPS - 1 + plan.min_delay_steps, timeout=5.0)
+    expected = {d for d in predicted(plan, STEPS) if d[3] < STEPS}
+    assert len(expected) > 100  # the schedule really delivers and drops here
+    assert seen == expected
+    delivered = check_records(plan, records, STEPS)
+    assert {d for d in delivered if d[3] < STEPS} == seen
+    for r in records:
+        assert struct.pack("<d", r.value) == struct.pack("<d", values[r.src][r.send_step])
+
+
+def test_freshness_window_keeps_newest_message() -> None:
+    plan = paper_plan(1.0)  # 10-step delay
+    fresh = 7
+    values = {name: [float(k) + 0.25 * i for k in range(STEPS)] for i, name in enumerate(NODES)}
+    by_link: dict[tuple[str, str], dict[int, int]] = {}  # deliver_step -> send_step
+    for src, dst, s, d in predicted(plan, STEPS):
+        by_link.setdefault((src, dst), {})[d] = s
+    with InProcessNetwork(run_id(), plan, lambda r: None, freshness_steps=fresh, timeout=5.0) as net:
+        stale_seen = False
+        for k in range(STEPS):
+            out = net.exchange(k, {name: values[name][k] for name in NODES})
+            for dst in NODES:
+                expected = {}
+                for src in plan.in_sources(dst):
+                    due = [d for d in by_link[(src, dst)] if k - fresh < d <= k]
+                    if due:
+                        s = by_link[(src, dst)][max(due)]
+                        expected[src] = (values[src][s], s)
+                        stale_seen |= max(due) < k
+                assert out[dst] == expected, (k, dst)
+        assert stale_seen  # the window mattered, not only exact-step deliveries
+
+
+WATCHER = textwrap.dedent(
+    """
+    import json, struct, sys, time
+    import zenoh
+    endpoint, run_id, limit = sys.argv[1], sys.argv[2], float(sys.argv[3])
+    cfg = zenoh.Config()
+    for k, v in {"mode": "peer", "listen/endpoints": [], "connect/endpoints": [endpoint],
+                 "scouting/multicast/enabled": False, "scouting/gossip/enabled": False}.items():
+        cfg.insert_json5(k, json.dumps(v))
+    got, stopped = [], False
+    with zenoh.open(cfg) as s:
+        rx = s.declare_subscriber(f"cpf/{run_id}/net/rx/**", zenoh.handlers.FifoChannel(1 << 16))
+        stop = s.declare_subscriber(f"cpf/{run_id}/watch/stop", zenoh.handlers.FifoChannel(16))
+        ready = s.declare_publisher(f"cpf/{run_id}/watch/ready")
+        try:
+            deadline = time.monotonic() + limit
+            next_ready = 0.0
+            while time.monotonic() < deadline and not stopped:
+                stopped = stop.try_recv() is not None
+                # Declared before 'ready' is sent: the first ready heard proves we are subscribed.
+                if not got and time.monotonic() >= next_ready:
+                    ready.put(b"")
+                    next_ready = time.monotonic() + 0.01
+                while (m := rx.try_recv()) is not None:
+                    _, _, _, _, dst, src = str(m.key_expr).split("/")
+                    send, deliver, value = struct.unpack("<qqd", m.payload.to_bytes())
+                    got.append([src, dst, send, deliver, struct.pack("<d", value).hex()])
+                time.sleep(0.0005)
+        finally:
+            rx.undeclare(); stop.undeclare(); ready.undeclare()
+    print(json.dumps({"stopped": stopped, "got": got}))
+    """
+)
+
+
+def test_watcher_in_another_process_sees_every_delivery() -> None:
+    plan = paper_plan(5.0)
+    values = random_values(2, STEPS)
+    records: list[MessageRecord] = []
+    rid = run_id()
+    with InProcessNetwork(rid, plan, records.append, timeout=5.0) as net:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", WATCHER, net.endpoint, rid, "20"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            ready = net.session.declare_subscriber(f"cpf/{rid}/watch/ready", zenoh.handlers.FifoChannel(1024))
+            try:
+                deadline = time.monotonic() + 10.0
+                while ready.try_recv() is None:
+                    assert proc.poll() is None, f"watcher exited early: {proc.communicate()}"
+                    assert time.monotonic() < deadline, "watcher never said ready within 10 s"
+                    time.sleep(0.002)
+            finally:
+                ready.undeclare()
+            run_lockstep(net, values, STEPS)
+            net.emulator.pump(until_step=STEPS - 1 + plan.min_delay_steps, timeout=5.0)
+            # Same session as the rx publishers: the stop marker arrives after all of them.
+            net.session.put(f"cpf/{rid}/watch/stop", b"", congestion_control=zenoh.CongestionControl.BLOCK)
+            out, err = proc.communicate(timeout=20.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert proc.returncode == 0, err
+    result = json.loads(out)
+    assert result["stopped"], "watcher timed out before the stop marker"
+    watched = [tuple(x) for x in result["got"]]
+    assert len(watched) == len(set(watched))
+    delivered = check_records(plan, records, STEPS)
+    expected = {
+        (r.src, r.dst, r.send_step, r.deliver_step, struct.pack("<d", r.value).hex())
+        for r in records
+        if r.delivered
+    }
+    assert len(delivered) > 100
+    assert set(watched) == expected
+
+
+def test_pump_times_out_naming_the_missing_sender() -> None:
+    plan = paper_plan(0.0)
+    with InProcessNetwork(run_id(), plan, lambda r: None, timeout=5.0) as net:
+        net.ports["auv1"].send(0, 1.0)
+        net.ports["auv3"].send(0, 3.0)
+        t0 = time.monotonic()
+        with pytest.raises(NetworkTimeout, match=r"step 0 missing from sender\(s\) auv2 \(last step -1\)") as info:
+            net.emulator.pump(until_step=0, timeout=0.3)
+        assert 0.3 <= time.monotonic() - t0 < 2.0
+        assert "auv1" not in str(info.value) and "auv3" not in str(info.value)
+        # The other two were relayed; auv2 arriving late completes the step.
+        net.ports["auv2"].send(0, 2.0)
+        assert net.emulator.pump(until_step=0, timeout=2.0) >= 0
+
+
+def test_port_receive_times_out_naming_the_port() -> None:
+    with InProcessNetwork(run_id(), paper_plan(0.0), lambda r: None, timeout=5.0) as net:
+        t0 = time.monotonic()
+        with pytest.raises(NetworkTimeout, match=r"port 'auv2': no clock >= step 3"):
+            net.ports["auv2"].receive(3, timeout=0.2)
+        assert time.monotonic() - t0 < 2.0
+
+
+def test_skipped_step_is_a_protocol_error() -> None:
+    with InProcessNetwork(run_id(), paper_plan(5.0), lambda r: None, timeout=5.0) as net:
+        net.ports["auv1"].send(1, 1.0)
+        with pytest.raises(NetworkProtocolError, match=r"'auv1' sent step 1 after step -1"):
+            net.emulator.pump(until_step=60, timeout=2.0)
+
+
+def test_handshake_times_out_naming_the_port() -> None:
+    plan = paper_plan(0.0)
+    endpoint = loopback_endpoint(free_tcp_port())
+    with zenoh.open(peer_config(listen=[endpoint])) as em_session, zenoh.open(
+        peer_config(connect=[endpoint])
+    ) as port_session:
+        emulator = Emulator(em_session, "run-a", plan, NODES, lambda r: None)
+        lost = Port(port_session, "run-b", "auv2", ("auv1", "auv3"))  # other run: never acked
+        try:
+            with pytest.raises(NetworkTimeout, match=r"port\(s\) auv2 not acknowledged within 0.3 s"):
+                connect_all(emulator, [lost], timeout=0.3)
+        finally:
+            lost.close()
+            emulator.close()
+
+
+def test_exchange_rejects_missing_values_before_sending() -> None:
+    records: list[MessageRecord] = []
+    with InProcessNetwork(run_id(), paper_plan(0.0), records.append, timeout=5.0) as net:
+        with pytest.raises(ValueError, match=r"missing values for \['auv3'\]"):
+            net.exchange(0, {"auv1": 1.0, "auv2": 2.0})
+        out = net.exchange(0, {"auv1": 1.0, "auv2": 2.0, "auv3": 3.0})  # nothing half-sent
+    assert out == {"auv1": {}, "auv2": {}, "auv3": {}}  # step 0 is in the 75-step outage
+    assert len(records) == 4
+
+
+def test_process_exits_promptly_after_a_run() -> None:
+    script = textwrap.dedent(
+        """
+        from network.emulator import InProcessNetwork
+        from network.schedule import plan_from_config
+        plan = plan_from_config({"topology": [["a", "b"]], "delay": 0.2}, ["a", "b"], 0.1)
+        with InProcessNetwork("exit", plan, lambda r: None, timeout=5.0) as net:
+            for k in range(50):
+                net.exchange(k, {"a": 1.0, "b": 2.0})
+        print("ok")
+        """
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    t0 = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=20)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
+    assert time.monotonic() - t0 < 10.0
+
+
+def test_receivers_only_report_their_listed_sources() -> None:
+    # auv2's port lists only auv1 although the plan also links auv3 -> auv2.
+    plan = paper_plan(0.0, "receive")
+    endpoint = loopback_endpoint(free_tcp_port())
+    sessions = [zenoh.open(peer_config(listen=[endpoint]))]
+    try:
+        sessions += [zenoh.open(peer_config(connect=[endpoint])) for _ in NODES]
+        emulator = Emulator(sessions[0], "only", plan, NODES, lambda r: None)
+        ports = [
+            Port(sessions[1], "only", "auv1", ("auv2",)),
+            Port(sessions[2], "only", "auv2", ("auv1",)),
+            Port(sessions[3], "only", "auv3", ("auv2",)),
+        ]
+        try:
+            connect_all(emulator, ports, timeout=5.0)
+            for k in range(80):  # 75..79 are up
+                for i, p in enumerate(ports):
+                    p.send(k, float(i))
+                emulator.pump(until_step=k, timeout=5.0)
+                got = [p.receive(k, timeout=5.0) for p in ports]
+            assert got[1] == {"auv1": (0.0, 79)}
+            assert got[0] == {"auv2": (1.0, 79)}
+        finally:
+            for p in ports:
+                p.close()
+            emulator.close()
+    finally:
+        for s in sessions:
+            s.close()
+    assert key_rx("only", "auv2", "auv3") == "cpf/only/net/rx/auv2/auv3"
