@@ -21,7 +21,7 @@ from typing import Callable, Mapping, Sequence
 
 import fmpy
 from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi1
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 _STATUS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
@@ -104,8 +104,6 @@ class _LogSink:
         self._keep = keep
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger = fmi2CallbackLoggerTYPE(self._on_message)
-        self.callbacks.allocateMemory = fmi1.calloc if hasattr(fmi1, "calloc") else None
-        from fmpy.fmi2 import defaultCallbacks  # reuse fmpy's allocators
         self.callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self.callbacks.freeMemory = defaultCallbacks.freeMemory
         try:

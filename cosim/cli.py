@@ -1,0 +1,99 @@
+"""`cpf`: build FMUs, run scenarios, plot results."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+
+def _hard_exit(code: int) -> None:
+    """Exit without running C library finalisers.
+
+    pythonfmu 0.7.0's export library runs a destructor at process exit
+    (finalizePythonInterpreter) that reads freed memory (valgrind: invalid read of a
+    block freed in __run_exit_handlers); glibc then aborts in about one run of three.
+    Everything is written and closed before we get here.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _cmd_build(args) -> int:
+    from fmus.build import build_all
+    for name, path in build_all(args.build_dir, force=args.force).items():
+        print(f"{name}: {path}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .run import RunOptions, run_scenario
+    from .scenario import ScenarioError
+    scenario = Path(args.scenario)
+    out = Path(args.out) if args.out else Path("out") / scenario.stem
+    try:
+        outcome = run_scenario(scenario, RunOptions(out, args.build_dir, tuple(args.set),
+                                                    progress=not args.no_progress, plots=not args.no_plots))
+    except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
+        print(f"cpf run: {exc}", file=sys.stderr)
+        return 2
+    s = outcome.summary
+    print(f"{s['status']}: {s['steps']} steps, {s.get('simulated_time', 0):.6g} s simulated "
+          f"in {s['wall_time']:.2f} s wall; results in {outcome.out_dir}")
+    if "final_gamma_dot" in s:
+        print("final gamma_dot: " + ", ".join(f"{v} {x:.6f}" for v, x in s["final_gamma_dot"].items())
+              + f" (v_L* = {s['v_L_star']:.6f})")
+        print("final coordination errors: " + ", ".join(f"{p} {x:.3e}" for p, x in s["final_coordination_errors"].items()))
+    if outcome.error is not None:
+        print(f"cpf run: {s['status']}: {outcome.error}", file=sys.stderr)
+        return 130 if s["status"] == "interrupted" else 1
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from .plots import plot_run
+    try:
+        for path in plot_run(Path(args.out_dir)):
+            print(path)
+    except FileNotFoundError as exc:
+        print(f"cpf plot: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    from .run import default_build_dir
+    p = argparse.ArgumentParser(prog="cpf", description=__doc__)
+    p.add_argument("--build-dir", type=Path, default=default_build_dir(),
+                   help="where FMUs are built and unpacked (default: $CPF_BUILD_DIR or ~/.cache/cpf-cosim/build)")
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build the FMUs (only those missing or stale unless --force)")
+    b.add_argument("--force", action="store_true")
+    b.set_defaults(fn=_cmd_build)
+    r = sub.add_parser("run", help="run a scenario file")
+    r.add_argument("scenario")
+    r.add_argument("--out", help="output folder (default: out/<scenario name>)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario value, e.g. --set network.delay=2.0 (repeatable)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
+    r.set_defaults(fn=_cmd_run)
+    pl = sub.add_parser("plot", help="draw trajectories.png and coordination.png of a run folder")
+    pl.add_argument("out_dir")
+    pl.set_defaults(fn=_cmd_plot)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    try:
+        code = args.fn(args)
+    except KeyboardInterrupt:
+        code = 130
+    _hard_exit(code)
+
+
+if __name__ == "__main__":
+    main()

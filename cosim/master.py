@@ -1,0 +1,166 @@
+"""The master algorithm: fixed-step lockstep over FMI 2.0 co-simulation FMUs.
+
+One macro step k (t_k = k h, an integer counter; time is never accumulated):
+  1. read the outputs of every instance at t_k (one batched fmi2GetReal each);
+  2. the network carries each publication's value sent at t_k, and returns the
+     messages due at t_k; they become value + valid inputs of the subscribers;
+  3. feed-through instances, sources first, get their inputs and are read again
+     (Gauss-Seidel: v_r(t_k) already sees gamma(t_k));
+  4. the other instances get their inputs (Jacobi);
+  5. record the row for t_k;  6. doStep(t_k, h) on every instance.
+The master knows FMUs, connections and time; the network knows messages and links.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping, Protocol
+
+from .fmu import FmuInstance, ModelInfo, load_model
+from .system import System, feedthrough_order
+
+
+class Network(Protocol):
+    def exchange(self, step: int, values: Mapping[str, float]) -> Mapping[str, Mapping[str, tuple[float, int]]]:
+        ...
+
+
+@dataclass(frozen=True)
+class MasterOptions:
+    step: float                      # communication step h, s
+    stop_time: float                 # s; the run has round(stop_time / h) steps
+    extract_dir: Path                # where FMUs are unpacked (persistent)
+    progress: bool = True
+    trace: Callable[[str, str, int], None] | None = None   # (event, instance, step): for tests
+
+
+class Master:
+    def __init__(self, system: System, options: MasterOptions, network: Network | None,
+                 recorder, models: Mapping[Path, ModelInfo] | None = None):
+        self.system, self.options, self.network, self.recorder = system, options, network, recorder
+        self.n_steps = int(round(options.stop_time / options.step))
+        if abs(self.n_steps * options.step - options.stop_time) > 1e-9 * max(1.0, options.stop_time):
+            raise ValueError(f"stop_time {options.stop_time} s is not a whole number of steps of {options.step} s")
+        self.steps_done = 0
+        self.instances: dict[str, FmuInstance] = {}
+        self._models = dict(models or {})
+
+    # -- set-up -------------------------------------------------------------------------
+    def _model(self, path: Path) -> ModelInfo:
+        path = Path(path)
+        if path not in self._models:
+            self._models[path] = load_model(path, self.options.extract_dir)
+        return self._models[path]
+
+    def setup(self) -> None:
+        for spec in self.system.instances:
+            inst = FmuInstance(self._model(spec.fmu), spec.name)
+            self.instances[spec.name] = inst
+            inst.set_start(spec.start)
+        for inst in self.instances.values():
+            inst.initialize(0.0, self.options.stop_time)
+        self._wire()
+
+    def _wire(self) -> None:
+        sys_, inst = self.system, self.instances
+        needed: dict[str, list[str]] = {name: [] for name in inst}
+        wanted = [(c.src, c.src_var) for c in sys_.connections]
+        wanted += [(p.instance, p.variable) for p in sys_.publications] + list(sys_.record)
+        for name, var in wanted:
+            if var not in needed[name]:
+                needed[name].append(var)
+        # Read plan: per instance one getter; values land in self._cache[(name, var)].
+        self._reads = [(name, needed[name], inst[name].real_getter(needed[name]))
+                       for name in inst if needed[name]]
+        self._cache: dict[tuple[str, str], float] = {}
+        self._ft_order = feedthrough_order(sys_)
+        ft = set(self._ft_order)
+        by_dst: dict[str, list] = {}
+        for c in sys_.connections:
+            by_dst.setdefault(c.dst, []).append(c)
+        self._inputs = {}
+        for name, conns in by_dst.items():
+            self._inputs[name] = ([(c.src, c.src_var) for c in conns],
+                                  inst[name].real_setter([c.dst_var for c in conns]))
+        self._ft_reads = {name: r for r in self._reads for name in [r[0]] if name in ft}
+        self._jacobi = [n for n in inst if n not in ft and n in self._inputs]
+        self._subs = []
+        for sub in sys_.subscriptions:
+            srcs = [s for s, _, _ in sub.slots]
+            self._subs.append((sub.node, srcs,
+                               inst[sub.instance].real_setter([v for _, v, _ in sub.slots]),
+                               inst[sub.instance].boolean_setter([b for _, _, b in sub.slots]), sub.instance))
+        self._pubs = [(p.node, (p.instance, p.variable)) for p in sys_.publications]
+        self._record_keys = list(sys_.record)
+
+    # -- the loop -----------------------------------------------------------------------
+    def _read(self, name: str, names: list[str], getter) -> None:
+        values = getter()
+        cache = self._cache
+        for i, var in enumerate(names):
+            cache[(name, var)] = values[i]
+
+    def _set_inputs(self, name: str) -> None:
+        sources, setter = self._inputs[name]
+        cache = self._cache
+        setter([cache[s] for s in sources])
+
+    def step_once(self, k: int) -> None:
+        h, trace, cache = self.options.step, self.options.trace, self._cache
+        t = k * h
+        for name, names, getter in self._reads:
+            self._read(name, names, getter)
+            if trace:
+                trace("read", name, k)
+        if self._pubs:
+            delivered = self.network.exchange(k, {node: cache[key] for node, key in self._pubs})
+            if trace:
+                trace("exchange", "network", k)
+            for node, srcs, set_values, set_valid, name in self._subs:
+                got = delivered.get(node, {})
+                set_values([got[s][0] if s in got else 0.0 for s in srcs])
+                set_valid([s in got for s in srcs])
+                if trace:
+                    trace("receive", name, k)
+        for name in self._ft_order:
+            if name in self._inputs:
+                self._set_inputs(name)
+                if trace:
+                    trace("set", name, k)
+            if name in self._ft_reads:
+                self._read(*self._ft_reads[name])
+                if trace:
+                    trace("read", name, k)
+        for name in self._jacobi:
+            self._set_inputs(name)
+            if trace:
+                trace("set", name, k)
+        self.recorder.append([t, *[cache[key] for key in self._record_keys]])
+        if k == self.n_steps:
+            return
+        for name, inst in self.instances.items():
+            inst.do_step(t, h)
+            if trace:
+                trace("step", name, k)
+
+    def run(self) -> int:
+        """Run every step; returns the number of completed doSteps.  Exceptions propagate
+        after `steps_done` is up to date (the recorder keeps what was written)."""
+        progress = None
+        if self.options.progress:
+            from tqdm import tqdm
+            progress = tqdm(total=self.n_steps, unit="step", mininterval=0.5, leave=False)
+        try:
+            for k in range(self.n_steps + 1):
+                self.step_once(k)
+                self.steps_done = k if k == self.n_steps else k + 1
+                if progress is not None and k % 100 == 0:
+                    progress.update(min(100, self.n_steps - progress.n))
+        finally:
+            if progress is not None:
+                progress.close()
+        return self.steps_done
+
+    def close(self) -> None:
+        for inst in self.instances.values():
+            inst.close()

@@ -1,0 +1,90 @@
+"""Figures like the paper's: trajectories.png (Fig. 4) and coordination.png (Fig. 5)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def _load(out_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
+    out_dir = Path(out_dir)
+    results = out_dir / "results.csv"
+    if not results.is_file():
+        raise FileNotFoundError(f"{results}: no results to plot (run `cpf run` first)")
+    with open(results, encoding="utf-8") as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(results, delimiter=",", skiprows=1, ndmin=2)
+    cols = {name: data[:, i] for i, name in enumerate(header)}
+    meta_path = out_dir / "run.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    return cols, meta
+
+
+def _vehicles(cols: dict, meta: dict) -> list[str]:
+    return meta.get("vehicles") or sorted({c.split(".")[0] for c in cols if c.endswith(".gamma")})
+
+
+def plot_run(out_dir: Path) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fmus.physics.params import path_array
+    from fmus.physics.path import helix
+
+    out_dir = Path(out_dir)
+    cols, meta = _load(out_dir)
+    vehicles = _vehicles(cols, meta)
+    t = cols["time"]
+    written = []
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    for i, v in enumerate(vehicles):
+        colour = f"C{i}"
+        x, y, z = cols[f"{v}.x"], cols[f"{v}.y"], cols[f"{v}.z"]
+        ax.plot(x, y, -z, color=colour, label=f"{v}")  # up is -z in NED
+        params = meta.get("paths", {}).get(v)
+        if params:
+            pp = path_array(params)
+            g = cols[f"{v}.gamma"]
+            pd = np.array([helix(float(gi), pp)[0] for gi in np.linspace(g[0], g[-1], 400)])
+            ax.plot(pd[:, 0], pd[:, 1], -pd[:, 2], "--", color=colour, linewidth=0.8)
+        ax.scatter([x[0]], [y[0]], [-z[0]], color=colour, marker="o")
+        ax.scatter([x[-1]], [y[-1]], [-z[-1]], color=colour, marker="^")
+    for frac in (0.25, 0.5, 0.75, 1.0):  # the formation: vehicles on a common vertical line
+        j = int(frac * (len(t) - 1))
+        ax.plot([cols[f"{v}.x"][j] for v in vehicles], [cols[f"{v}.y"][j] for v in vehicles],
+                [-cols[f"{v}.z"][j] for v in vehicles], "k:", linewidth=0.8)
+    ax.set_xlabel("north x [m]")
+    ax.set_ylabel("east y [m]")
+    ax.set_zlabel("up -z [m]")
+    ax.set_title("CPF of AUVs: trajectories (dashed: paths; o start, ^ end)")
+    ax.legend(loc="upper left")
+    path = out_dir / "trajectories.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    written.append(path)
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    first = vehicles[0]
+    for i, v in enumerate(vehicles[1:], start=1):
+        ax1.plot(t, cols[f"{first}.gamma"] - cols[f"{v}.gamma"], color=f"C{i}",
+                 label=f"gamma_{first}{v} = gamma_{first} - gamma_{v}")
+    ax1.axhline(0.0, color="k", linewidth=0.5)
+    ax1.set_ylabel("coordination error")
+    ax1.legend()
+    ax1.set_title("Coordination and path-following errors"
+                  + (f" ({meta['title']})" if meta.get("title") else ""))
+    for i, v in enumerate(vehicles):
+        ax2.plot(t, cols[f"{v}.e_norm"], color=f"C{i}", label=f"|e| {v}")
+    ax2.set_yscale("log")
+    ax2.set_ylabel("PF error |e| [m]")
+    ax2.set_xlabel("time [s]")
+    ax2.legend()
+    path = out_dir / "coordination.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    written.append(path)
+    return written

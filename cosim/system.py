@@ -1,0 +1,73 @@
+"""The co-simulated system as data: FMU instances, connections, network signals.
+
+The master works on this description only; it knows FMUs, connections and time,
+never vehicles.  Scenarios (cosim/scenario.py) translate vehicles into a System.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+
+@dataclass(frozen=True)
+class InstanceSpec:
+    name: str
+    fmu: Path
+    start: Mapping[str, object] = field(default_factory=dict)
+    # Outputs depend on inputs at the same instant (read again after inputs are set).
+    feedthrough: bool = False
+
+
+@dataclass(frozen=True)
+class Connection:
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+
+
+@dataclass(frozen=True)
+class Publication:
+    """An output sent over the network every step as node `node`'s message."""
+    node: str
+    instance: str
+    variable: str
+
+
+@dataclass(frozen=True)
+class Subscription:
+    """Where node `node`'s received messages land: per source, a value and a valid input."""
+    node: str
+    instance: str
+    slots: tuple[tuple[str, str, str], ...]  # (source node, value variable, valid variable)
+
+
+@dataclass(frozen=True)
+class System:
+    instances: tuple[InstanceSpec, ...]
+    connections: tuple[Connection, ...] = ()
+    publications: tuple[Publication, ...] = ()
+    subscriptions: tuple[Subscription, ...] = ()
+    record: tuple[tuple[str, str], ...] = ()
+
+    def instance(self, name: str) -> InstanceSpec:
+        for spec in self.instances:
+            if spec.name == name:
+                return spec
+        raise KeyError(f"no FMU instance named '{name}'")
+
+
+def feedthrough_order(system: System) -> list[str]:
+    """Feed-through instances, sources first (Gauss-Seidel); an algebraic loop is an error."""
+    ft = {s.name for s in system.instances if s.feedthrough}
+    deps = {name: {c.src for c in system.connections if c.dst == name and c.src in ft} for name in ft}
+    order: list[str] = []
+    while deps:
+        ready = sorted(n for n, d in deps.items() if not d - set(order))
+        if not ready:
+            raise ValueError(f"algebraic loop between feed-through instances {sorted(deps)}")
+        order.extend(ready)
+        for n in ready:
+            del deps[n]
+    return order
