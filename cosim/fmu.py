@@ -132,6 +132,7 @@ class FmuInstance:
         self._slave = FMU2Slave(guid=model.guid, unzipDirectory=str(model.unzip_dir),
                                 modelIdentifier=model.model_identifier, instanceName=name)
         self._time: float | None = None
+        self._do_step = None
         self._call("instantiate", lambda: self._slave.instantiate(callbacks=LOG.callbacks, loggingOn=True))
 
     def _call(self, what: str, fn: Callable):
@@ -174,15 +175,26 @@ class FmuInstance:
         self._call("enterInitializationMode", self._slave.enterInitializationMode)
         self._call("exitInitializationMode", self._slave.exitInitializationMode)
 
+    # Hot path: raw ctypes functions (fmpy's per-call wrapper costs more than the call)
+    # with preallocated buffers; the status is checked here instead.
+    def _raw(self, fname: str):
+        return self._slave._functions[fname], self._slave.component
+
+    def _check(self, status: int, what: str) -> None:
+        if status > 1:  # fmi2Discard, fmi2Error, fmi2Fatal
+            raise FmuError(self.name, self._time, f"{what} returned {_STATUS[status]}", LOG.recent(self.name))
+
     def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
         """A function returning the current values of `names` (one fmi2GetReal call)."""
         refs = [self.variable(n).value_reference for n in names]
         vr = (ctypes.c_uint * len(refs))(*refs)
         out = (ctypes.c_double * len(refs))()
-        get, comp, n = self._slave.fmi2GetReal, self._slave.component, len(refs)
+        (get, comp), n, check = self._raw("fmi2GetReal"), len(refs), self._check
 
         def read() -> ctypes.Array:
-            get(comp, vr, n, out)
+            status = get(comp, vr, n, out)
+            if status:
+                check(status, "fmi2GetReal")
             return out
         return read
 
@@ -190,31 +202,37 @@ class FmuInstance:
         refs = [self.variable(n).value_reference for n in names]
         vr = (ctypes.c_uint * len(refs))(*refs)
         buf = (ctypes.c_double * len(refs))()
-        set_, comp, n = self._slave.fmi2SetReal, self._slave.component, len(refs)
+        (set_, comp), n, check = self._raw("fmi2SetReal"), len(refs), self._check
 
         def write(values: Sequence[float]) -> None:
             buf[:] = values
-            set_(comp, vr, n, buf)
+            status = set_(comp, vr, n, buf)
+            if status:
+                check(status, "fmi2SetReal")
         return write
 
     def boolean_setter(self, names: Sequence[str]) -> Callable[[Sequence[bool]], None]:
         refs = [self.variable(n).value_reference for n in names]
         vr = (ctypes.c_uint * len(refs))(*refs)
         buf = (ctypes.c_int * len(refs))()
-        set_, comp, n = self._slave.fmi2SetBoolean, self._slave.component, len(refs)
+        (set_, comp), n, check = self._raw("fmi2SetBoolean"), len(refs), self._check
 
         def write(values: Sequence[bool]) -> None:
             buf[:] = [1 if v else 0 for v in values]
-            set_(comp, vr, n, buf)
+            status = set_(comp, vr, n, buf)
+            if status:
+                check(status, "fmi2SetBoolean")
         return write
 
     def do_step(self, time: float, step: float) -> None:
         self._time = time
-        try:
-            self._slave.fmi2DoStep(self._slave.component, time, step, 1)
-        except Exception as exc:
-            raise FmuError(self.name, time, f"doStep from t = {time:.6g} s failed ({exc})",
-                           LOG.recent(self.name)) from None
+        if self._do_step is None:
+            self._do_step = self._raw("fmi2DoStep")
+        fn, comp = self._do_step
+        status = fn(comp, time, step, 1)
+        if status > 1:
+            raise FmuError(self.name, time, f"doStep from t = {time:.6g} s returned {_STATUS[status]}",
+                           LOG.recent(self.name))
 
     def close(self) -> None:
         """Terminate and free; never raises (called on every exit path)."""
