@@ -38,19 +38,6 @@ OUTPUTS = (
     ("u1", "surge force [N]"), ("u2_x", "roll torque [N m]"), ("u2_y", "pitch torque [N m]"),
     ("u2_z", "yaw torque [N m]"),
 )
-INITIAL = (
-    ("init_x", 0.0, "initial north position [m]"), ("init_y", 0.0, "initial east position [m]"),
-    ("init_z", 0.0, "initial down position [m]"),
-    ("init_roll", 0.0, "initial roll [rad]"), ("init_pitch", 0.0, "initial pitch [rad]"),
-    ("init_yaw", 0.0, "initial yaw [rad]"),
-    ("init_u", 0.0, "initial surge velocity [m/s]"), ("init_v", 0.0, "initial sway velocity [m/s]"),
-    ("init_w", 0.0, "initial heave velocity [m/s]"), ("init_p", 0.0, "initial roll rate [rad/s]"),
-    ("init_q", 0.0, "initial pitch rate [rad/s]"), ("init_r", 0.0, "initial yaw rate [rad/s]"),
-    ("init_gamma", 0.0, "initial gamma, used when init_gamma_closest is false [1]"),
-    ("init_eta", 0.0, "initial eta (Type I) [1/s]"),
-)
-
-
 class CpfAuv(Fmi2Slave):
     author = "cpf-cosim"
     description = ("Underactuated AUV (Ghabcheloo et al. 2009, eqs 7.1-7.2) with the backstepping "
@@ -61,13 +48,16 @@ class CpfAuv(Fmi2Slave):
         self._vehicle_names = register_parameters(self, from_params.VEHICLE_PARAMS)
         self._path_names = register_parameters(self, from_params.PATH_PARAMS)
         self._control_names = register_parameters(self, from_params.CONTROL_PARAMS)
-        for name, default, doc in INITIAL:
+        for name, default, doc in cl.INITIAL_PARAMS:
             real_parameter(self, name, default, doc)
-        boolean_parameter(self, "init_gamma_closest", True,
+        boolean_parameter(self, "init_gamma_closest", cl.SETUP_DEFAULTS["init_gamma_closest"],
                           "start gamma at the path point closest to the initial position")
-        integer_parameter(self, "pf_type", cl.PF_TYPE_II,
+        integer_parameter(self, "pf_type", cl.SETUP_DEFAULTS["pf_type"],
                           "PF strategy: 2 = Type II (gamma_dot = v_r), 1 = Type I (eta dynamics of step 4)")
-        real_parameter(self, "internal_step", 0.05, "largest RK4 sub-step inside do_step [s]")
+        real_parameter(self, "internal_step", cl.SETUP_DEFAULTS["internal_step"],
+                       "largest RK4 sub-step inside do_step [s]")
+        self._setup_names = ([*self._vehicle_names, *self._path_names, *self._control_names]
+                             + [n for n, _, _ in cl.INITIAL_PARAMS] + list(cl.SETUP_DEFAULTS))
         self.v_r = 0.5
         self.register_variable(Real("v_r", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous,
@@ -77,34 +67,18 @@ class CpfAuv(Fmi2Slave):
             real_output(self, name, doc, getter=lambda n=name: self._out[n])
         self._y = None
 
-    def _arrays(self):
-        vehicle = {n: getattr(self, n) for n in self._vehicle_names}
-        return (from_params.vehicle_array(vehicle),
-                from_params.path_array({n: getattr(self, n) for n in self._path_names}),
-                from_params.control_array({n: getattr(self, n) for n in self._control_names}))
-
     @guarded
     def exit_initialization_mode(self):
-        if self.pf_type not in (cl.PF_TYPE_I, cl.PF_TYPE_II):
-            raise ValueError(f"pf_type: expected 1 (Type I) or 2 (Type II), got {self.pf_type}")
-        if not self.internal_step > 0.0:
-            raise ValueError(f"internal_step: expected a positive step in s, got {self.internal_step}")
-        self._vp, self._pp, self._cp = self._arrays()
-        y = np.zeros(cl.N_CLOSED)
-        y[0:3] = (self.init_x, self.init_y, self.init_z)
-        y[3:7] = veh.euler_to_quat(self.init_roll, self.init_pitch, self.init_yaw)
-        y[7:13] = (self.init_u, self.init_v, self.init_w, self.init_p, self.init_q, self.init_r)
-        y[cl.I_GAMMA] = (physics.path.closest_gamma(y[0:3], self._pp) if self.init_gamma_closest
-                         else self.init_gamma)
-        y[cl.I_ETA] = self.init_eta if self.pf_type == cl.PF_TYPE_I else 0.0
-        self._y = y
+        setup = cl.auv_setup({n: getattr(self, n) for n in self._setup_names})
+        self._setup = setup
+        self._y, self._vp, self._pp, self._cp = setup.y0, setup.vehicle, setup.path, setup.control
         self._publish(self.v_r)
 
     @guarded
     def do_step(self, current_time: float, step_size: float) -> bool:
-        n, dt = cl.sub_steps(step_size, self.internal_step)
+        n, dt = cl.sub_steps(step_size, self._setup.internal_step)
         v_r = self.v_r
-        y = cl.closed_loop_step(self._y, v_r, dt, n, self.pf_type, self._vp, self._vp, self._pp, self._cp)
+        y = cl.closed_loop_step(self._y, v_r, dt, n, self._setup.pf_type, self._vp, self._vp, self._pp, self._cp)
         if not np.all(np.isfinite(y)):
             self.log(f"state is not finite at t = {current_time + step_size:.6g} s: {y.tolist()}",
                      Fmi2Status.error)

@@ -8,13 +8,17 @@ v_r is held constant over a call (zero-order hold at the communication step).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 
 from ._jit import jit
-from .params import CKETA
+from .params import (CKETA, CONTROL_PARAMS, PATH_PARAMS, VEHICLE_PARAMS, control_array, path_array,
+                     vehicle_array)
+from .path import closest_gamma
 from .pf_controller import pf_control
-from .vehicle import N_STATE, vehicle_rhs
+from .vehicle import N_STATE, euler_to_quat, vehicle_rhs
 
 N_CLOSED = N_STATE + 2
 I_GAMMA = N_STATE
@@ -58,3 +62,54 @@ def sub_steps(step_size: float, internal_step: float) -> tuple[int, float]:
     """Whole number of RK4 sub-steps no longer than internal_step that land on step_size."""
     n = max(1, int(math.ceil(step_size / internal_step - 1e-9)))
     return n, step_size / n
+
+
+# Initial-condition parameters of the AUV (name, default, doc); gamma may instead start at
+# the closest path point (init_gamma_closest), the natural choice the paper leaves open.
+INITIAL_PARAMS = (
+    ("init_x", 0.0, "initial north position [m]"), ("init_y", 0.0, "initial east position [m]"),
+    ("init_z", 0.0, "initial down position [m]"),
+    ("init_roll", 0.0, "initial roll [rad]"), ("init_pitch", 0.0, "initial pitch [rad]"),
+    ("init_yaw", 0.0, "initial yaw [rad]"),
+    ("init_u", 0.0, "initial surge velocity [m/s]"), ("init_v", 0.0, "initial sway velocity [m/s]"),
+    ("init_w", 0.0, "initial heave velocity [m/s]"), ("init_p", 0.0, "initial roll rate [rad/s]"),
+    ("init_q", 0.0, "initial pitch rate [rad/s]"), ("init_r", 0.0, "initial yaw rate [rad/s]"),
+    ("init_gamma", 0.0, "initial gamma, used when init_gamma_closest is false [1]"),
+    ("init_eta", 0.0, "initial eta (Type I) [1/s]"),
+)
+SETUP_DEFAULTS = {"init_gamma_closest": True, "pf_type": PF_TYPE_II, "internal_step": 0.05}
+
+
+@dataclass(frozen=True)
+class AuvSetup:
+    """Everything a closed-loop run needs, from the AUV's named parameters."""
+    y0: np.ndarray
+    vehicle: np.ndarray
+    path: np.ndarray
+    control: np.ndarray
+    pf_type: int
+    internal_step: float
+
+
+def auv_setup(values: Mapping[str, object]) -> AuvSetup:
+    """Pack named parameters (the AUV FMU's names; defaults where absent) for the kernels."""
+    known = ({s.name for s in VEHICLE_PARAMS + PATH_PARAMS + CONTROL_PARAMS}
+             | {n for n, _, _ in INITIAL_PARAMS} | set(SETUP_DEFAULTS))
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise KeyError(f"unknown AUV parameter(s) {unknown}")
+    v = {**{n: d for n, d, _ in INITIAL_PARAMS}, **SETUP_DEFAULTS, **values}
+    pf_type, internal_step = int(v["pf_type"]), float(v["internal_step"])
+    if pf_type not in (PF_TYPE_I, PF_TYPE_II):
+        raise ValueError(f"pf_type: expected 1 (Type I) or 2 (Type II), got {pf_type}")
+    if not internal_step > 0.0:
+        raise ValueError(f"internal_step: expected a positive step in s, got {internal_step}")
+    pick = lambda specs: {s.name: v[s.name] for s in specs if s.name in v}  # noqa: E731
+    vp, pp, cp = vehicle_array(pick(VEHICLE_PARAMS)), path_array(pick(PATH_PARAMS)), control_array(pick(CONTROL_PARAMS))
+    y = np.zeros(N_CLOSED)
+    y[0:3] = (v["init_x"], v["init_y"], v["init_z"])
+    y[3:7] = euler_to_quat(float(v["init_roll"]), float(v["init_pitch"]), float(v["init_yaw"]))
+    y[7:13] = (v["init_u"], v["init_v"], v["init_w"], v["init_p"], v["init_q"], v["init_r"])
+    y[I_GAMMA] = closest_gamma(y[0:3], pp) if v["init_gamma_closest"] else float(v["init_gamma"])
+    y[I_ETA] = float(v["init_eta"]) if pf_type == PF_TYPE_I else 0.0
+    return AuvSetup(y, vp, pp, cp, pf_type, internal_step)

@@ -1,0 +1,77 @@
+"""Shared fixtures: a persistent FMU build folder and a helper that runs `cpf` as a user would."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# Persistent across test runs: building is quick, but numba compiles each new FMU copy once.
+BUILD_DIR = Path(os.environ.get("CPF_TEST_BUILD_DIR", ROOT / "build" / "test"))
+
+
+@pytest.fixture(scope="session")
+def build_dir() -> Path:
+    from fmus.build import build_all
+    build_all(BUILD_DIR)
+    return BUILD_DIR
+
+
+@pytest.fixture(scope="session")
+def fmu_paths(build_dir: Path) -> dict[str, Path]:
+    from fmus.build import build_all
+    return build_all(build_dir)
+
+
+@dataclass
+class CliRun:
+    returncode: int
+    stdout: str
+    stderr: str
+    out: Path
+
+    @property
+    def summary(self) -> dict:
+        return json.loads((self.out / "summary.json").read_text())
+
+    def results(self) -> dict[str, np.ndarray]:
+        path = self.out / "results.csv"
+        header = path.read_text().split("\n", 1)[0].split(",")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        return {name: data[:, i] for i, name in enumerate(header)}
+
+
+@pytest.fixture(scope="session")
+def cpf(build_dir: Path):
+    """Run the real CLI in a subprocess: `cpf(*args, out=...)`."""
+    def run(*args: str, out: Path | None = None, timeout: float = 600.0) -> CliRun:
+        cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), *args]
+        if out is not None and args and args[0] == "run":
+            cmd += ["--out", str(out), "--no-progress"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+        return CliRun(proc.returncode, proc.stdout, proc.stderr, out or ROOT)
+    return run
+
+
+_exit_status = 0
+
+
+def pytest_sessionfinish(session, exitstatus):
+    global _exit_status
+    _exit_status = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """pythonfmu 0.7.0's export library reads freed memory in a destructor at process exit
+    (see cosim/cli.py); when FMUs were loaded in this process, end it without running C
+    finalisers so a finished, reported test session cannot abort afterwards."""
+    if any(name.startswith("fmpy.fmi2") for name in sys.modules):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_exit_status)
