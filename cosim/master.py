@@ -42,6 +42,7 @@ class Master:
         if abs(self.n_steps * options.step - options.stop_time) > 1e-9 * max(1.0, options.stop_time):
             raise ValueError(f"stop_time {options.stop_time} s is not a whole number of steps of {options.step} s")
         self.steps_done = 0
+        self.last_exchanged = -1  # last step whose values went to the network
         self.instances: dict[str, FmuInstance] = {}
         self._models = dict(models or {})
 
@@ -114,6 +115,7 @@ class Master:
                 trace("read", name, k)
         if self._pubs:
             delivered = self.network.exchange(k, {node: cache[key] for node, key in self._pubs})
+            self.last_exchanged = k
             if trace:
                 trace("exchange", "network", k)
             for node, srcs, set_values, set_valid, name in self._subs:

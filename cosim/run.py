@@ -78,7 +78,15 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         with InProcessNetwork(run_id, scn.plan, netlog) as network:
             master.network = network
             master.setup()
-            master.run()
+            try:
+                master.run()
+            except BaseException:
+                try:  # log the messages already sent, but never mask the real error
+                    network.drain(master.last_exchanged, timeout=2.0)
+                except Exception:
+                    pass
+                raise
+            network.drain(master.last_exchanged)
     except KeyboardInterrupt as exc:
         status, error = "interrupted", exc
     except Exception as exc:  # FMU failure, network timeout...: keep what we have

@@ -505,6 +505,13 @@ class InProcessNetwork:
         self.emulator.pump(until_step=step, timeout=self.timeout)
         return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
 
+    def drain(self, last_step: int, timeout: float | None = None) -> None:
+        """Process every message sent up to ``last_step``, so the log holds each of them
+        (with a delay of d steps the receivers never needed the last d steps' messages)."""
+        if last_step >= 0:
+            self.emulator.pump(until_step=last_step + self.plan.min_delay_steps,
+                               timeout=self.timeout if timeout is None else timeout)
+
     def close(self) -> None:
         """Undeclare everything and close every session (idempotent)."""
         self._stack.close()
