@@ -116,6 +116,10 @@ def deviation(ys: np.ndarray, ref: np.ndarray, chunk: float) -> dict:
         "linear_velocity_m_s": float(np.max(np.linalg.norm(ys[:, 7:10] - ref[:, 7:10], axis=1))),
         "angular_velocity_rad_s": float(np.max(np.linalg.norm(ys[:, 10:13] - ref[:, 10:13], axis=1))),
         "gamma": float(np.max(np.abs(ys[:, cl.I_GAMMA] - ref[:, cl.I_GAMMA]))),
+        "t_of_max_position_s": float(np.nanargmax(np.linalg.norm(ys[:, 0:3] - ref[:, 0:3], axis=1)) * chunk)
+        if not diverged else None,
+        "t_of_max_angular_velocity_s": float(np.nanargmax(np.linalg.norm(ys[:, 10:13] - ref[:, 10:13], axis=1))
+                                             * chunk) if not diverged else None,
         "diverged": diverged,
         "diverged_at_s": first_bad,
     }
@@ -152,7 +156,10 @@ def comm_step_figures(scn, res, t_check: float) -> dict:
     final_err = {f"{a}-{b}": float(g[a][-1] - g[b][-1]) for a, b in itertools.combinations(names, 2)}
     # Type II: gamma_dot = v_r (eta = 0); the reference records v_r.
     final_gdot = {n: float(res.signals[f"{n}.v_r"][-1]) for n in names}
+    ulp = float(np.spacing(max(abs(g[n][-1]) for n in names)))
     out = {"step": scn.step, "final_coordination_errors": final_err,
+           "final_gamma": {n: float(g[n][-1]) for n in names}, "ulp_of_final_gamma": ulp,
+           "final_coordination_errors_in_ulp": {p: v / ulp for p, v in final_err.items()},
            "max_final_coordination_error": max(abs(v) for v in final_err.values()),
            "final_gamma_dot": final_gdot,
            "pf_types": {n: int(scn.vehicles[n].get("pf_type", 2)) for n in names}}
@@ -304,21 +311,26 @@ def main() -> None:
     log(f"== accuracy: RK4 internal step, auv1 alone, v_r = 1/3 held, {stop:g} s, sampled every {chunk:g} s, "
         f"vs internal_step {h_ref:g} ==")
     log(f"{'internal_step':>13s}{'pos [m]':>11s}{'quat':>11s}{'uvw [m/s]':>11s}{'pqr [rad/s]':>12s}"
-        f"{'gamma':>11s}  diverged   order(pos,quat,uvw,pqr,gamma)")
+        f"{'gamma':>11s}{'t@max pos,pqr':>15s}  diverged   order(pos,quat,uvw,pqr,gamma)")
     for h in steps_h:
         d = halving[str(h)]
         order = d.get("observed_order_vs_prev")
         otext = "" if order is None else ",".join("-" if order[k] is None else f"{order[k]:.1f}" for k in keys)
         div = f"NaN at {d['diverged_at_s']:g} s" if d["diverged"] else "no"
+        tmax = "-" if d["diverged"] else f"{d['t_of_max_position_s']:g},{d['t_of_max_angular_velocity_s']:g} s"
         log(f"{h:13g}{d['position_m']:11.3e}{d['quaternion']:11.3e}{d['linear_velocity_m_s']:11.3e}"
-            f"{d['angular_velocity_rad_s']:12.3e}{d['gamma']:11.3e}  {div:9s}  {otext}")
+            f"{d['angular_velocity_rad_s']:12.3e}{d['gamma']:11.3e}"
+            f"{tmax:>15s}  {div:9s}  {otext}")
 
     log("")
     log(f"== accuracy: communication step, monolithic reference of {scn.name} ==")
+    names = list(scn.vehicles)
     for step, c in comm.items():
         errs = ", ".join(f"{p} {v:+.3e}" for p, v in c["final_coordination_errors"].items())
         gd = ", ".join(f"{n} {v:.12f}" for n, v in c["final_gamma_dot"].items())
-        log(f"run.step {step}: final gamma_i - gamma_j: {errs}")
+        ulps = ", ".join(f"{v:+.0f}" for v in c["final_coordination_errors_in_ulp"].values())
+        log(f"run.step {step}: final gamma_i - gamma_j: {errs}  (= {ulps} ulp of gamma "
+            f"{c['final_gamma'][names[0]]:.12f}: rounding floor)")
         log(f"{'':13s}final gamma_dot (= v_r, Type II): {gd}")
     log(f"gamma_13 at t = {t_check:g} s (gamma_13(0) = {comm['0.1']['gamma13']['gamma13_0']:.6g}):")
     log(f"{'run.step':>10s}{'N_on':>7s}{'T_on[s]':>9s}{'gamma_13(t)':>14s}{'exp(-k T_on)':>14s}"

@@ -43,6 +43,7 @@ class Master:
             raise ValueError(f"stop_time {options.stop_time} s is not a whole number of steps of {options.step} s")
         self.steps_done = 0
         self.last_exchanged = -1  # last step whose values went to the network
+        self._stop_requested = False
         self.instances: dict[str, FmuInstance] = {}
         self._models = dict(models or {})
 
@@ -145,6 +146,10 @@ class Master:
             if trace:
                 trace("step", name, k)
 
+    def request_stop(self) -> None:
+        """Ask the loop to stop at the next step boundary (safe from a signal handler)."""
+        self._stop_requested = True
+
     def run(self) -> int:
         """Run every step; returns the number of completed doSteps.  Exceptions propagate
         after `steps_done` is up to date (the recorder keeps what was written)."""
@@ -154,6 +159,8 @@ class Master:
             progress = tqdm(total=self.n_steps, unit="step", mininterval=0.5, leave=False)
         try:
             for k in range(self.n_steps + 1):
+                if self._stop_requested:
+                    raise KeyboardInterrupt(f"interrupted at t = {k * self.options.step:.6g} s (step {k})")
                 self.step_once(k)
                 self.steps_done = k if k == self.n_steps else k + 1
                 if progress is not None and k % 100 == 0:

@@ -8,7 +8,10 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -48,6 +51,20 @@ class RunOutcome:
     error: BaseException | None
 
 
+@contextmanager
+def _stop_on_sigint(master: Master):
+    """Ctrl-C stops the master at a step boundary: a KeyboardInterrupt raised inside an
+    FMU's Python code would surface as an FMU failure instead."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: master.request_stop())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     fmus = build_all(options.build_dir)
     extract_dir = Path(options.build_dir) / "extracted"
@@ -75,7 +92,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     master = Master(system, master_options, None, recorder, models)
     status, error, started = "completed", None, time.perf_counter()
     try:
-        with InProcessNetwork(run_id, scn.plan, netlog) as network:
+        with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog) as network:
             master.network = network
             master.setup()
             try:
