@@ -10,7 +10,7 @@ import pytest
 from fmus.physics import closed_loop as cl
 from fmus.physics import pf_controller as pf
 from fmus.physics import vehicle as veh
-from fmus.physics.params import CDELTA1, CKE, CVL, VM1, VM2, control_array, path_array, vehicle_array
+from fmus.physics.params import CDELTA1, CKE, CKETA, CVL, VM1, VM2, control_array, path_array, vehicle_array
 from fmus.physics.path import closest_gamma, helix
 
 VP, PP, CP = vehicle_array(), path_array({"z0": -10.0}), control_array()
@@ -130,5 +130,7 @@ def test_pf_error_ball_matches_the_design_vector(pf_type):
     steady = np.linalg.solve(CP[CKE] * np.diag(1 / m) + veh.skew(y[10:13]), [CP[CDELTA1], 0.0, 0.0])
     assert np.allclose(e, steady, rtol=0.01, atol=1e-4)  # phi settles near, not at, zero
     assert e[0] == pytest.approx(m[0] * CP[CDELTA1] / CP[CKE], rel=0.02)
-    if pf_type == cl.PF_TYPE_I:
-        assert abs(y[cl.I_ETA]) < 1e-3  # the speed tracking error of Type I settles too
+    if pf_type == cl.PF_TYPE_I:  # step 4: eta' = -alpha3 - k_eta eta settles at -alpha3 / k_eta
+        alpha3 = pf.pf_control(y[0:13], y[cl.I_GAMMA], VP, PP, CP)[2]
+        assert y[cl.I_ETA] == pytest.approx(-alpha3 / CP[CKETA], rel=1e-3)
+        assert abs(y[cl.I_ETA]) < 0.01
