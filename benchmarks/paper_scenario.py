@@ -74,10 +74,30 @@ def time_cosim(build_dir: Path, overrides: tuple[str, ...] = ()) -> dict:
             "gammas": gammas}
 
 
+class _Reference:
+    """The monolithic run's results.csv read back as columns (`auv1.v_r` for auv1's law)."""
+
+    def __init__(self, csv_path: Path):
+        header = csv_path.read_text(encoding="utf-8").split("\n", 1)[0].split(",")
+        data = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
+        self.signals = {c.replace("_coord.", "."): data[:, i] for i, c in enumerate(header)}
+
+
+def reference(scn, csv_path: Path | None = None) -> _Reference:
+    with tempfile.TemporaryDirectory(prefix="cpf_ref_") as tmp:
+        path = csv_path or Path(tmp) / "results.csv"
+        run_reference(scn, path)
+        return _Reference(path)
+
+
 def time_reference(scn) -> tuple[float, object]:
-    started = time.perf_counter()
-    res = run_reference(scn)
-    return time.perf_counter() - started, res
+    """Times the monolithic run alone (it writes the same results.csv as the co-simulation)."""
+    with tempfile.TemporaryDirectory(prefix="cpf_ref_") as tmp:
+        path = Path(tmp) / "results.csv"
+        started = time.perf_counter()
+        run_reference(scn, path)
+        wall = time.perf_counter() - started
+        return wall, _Reference(path)
 
 
 def stats(values: list[float]) -> dict:
@@ -222,7 +242,7 @@ def main() -> None:
     time_cosim(build_dir, ("run.stop_time=10",))
     warm_cosim = time.perf_counter() - t0
     t0 = time.perf_counter()
-    run_reference(load_scenario(SCENARIO, auv_model, ["run.stop_time=10"]))
+    reference(load_scenario(SCENARIO, auv_model, ["run.stop_time=10"]))
     warm_ref = time.perf_counter() - t0
     figures["warmup_s"] = {"cosim_10s": warm_cosim, "reference_10s": warm_ref}
     log(f"warm-up: co-sim 10 s in {warm_cosim:.1f} s, reference 10 s in {warm_ref:.1f} s (not timed below)")
@@ -281,7 +301,7 @@ def main() -> None:
     for step in ("0.1", "0.05"):
         if step not in comm:
             s = load_scenario(SCENARIO, auv_model, [f"run.step={step}"])
-            comm[step] = comm_step_figures(s, run_reference(s), t_check)
+            comm[step] = comm_step_figures(s, reference(s), t_check)
     figures["communication_step"] = comm
 
     # 4. table --------------------------------------------------------------

@@ -77,21 +77,28 @@ class Master:
         self._cache: dict[tuple[str, str], float] = {}
         self._ft_order = feedthrough_order(sys_)
         ft = set(self._ft_order)
-        by_dst: dict[str, list] = {}
-        for c in sys_.connections:
-            by_dst.setdefault(c.dst, []).append(c)
+        # One fmi2SetReal per instance and step: connection inputs first, then the values
+        # received from the network (subscriptions); valid flags only when they change.
+        subs_of = {sub.instance: sub for sub in sys_.subscriptions}
         self._inputs = {}
-        for name, conns in by_dst.items():
-            self._inputs[name] = ([(c.src, c.src_var) for c in conns],
-                                  inst[name].real_setter([c.dst_var for c in conns]))
+        for name in inst:
+            conns = [c for c in sys_.connections if c.dst == name]
+            sub = subs_of.get(name)
+            slots = sub.slots if sub else ()
+            if not conns and not slots:
+                continue
+            setter = inst[name].real_setter([c.dst_var for c in conns] + [v for _, v, _ in slots])
+            self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter)
         self._ft_reads = {name: r for r in self._reads for name in [r[0]] if name in ft}
+        # Feed-through outputs are read after their inputs are set, not before.
+        self._reads = [r for r in self._reads if r[0] not in ft]
         self._jacobi = [n for n in inst if n not in ft and n in self._inputs]
         self._subs = []
+        self._received: dict[str, list[float]] = {name: [] for name in inst}
         for sub in sys_.subscriptions:
-            srcs = [s for s, _, _ in sub.slots]
-            self._subs.append((sub.node, srcs,
-                               inst[sub.instance].real_setter([v for _, v, _ in sub.slots]),
+            self._subs.append((sub.node, [s for s, _, _ in sub.slots],
                                inst[sub.instance].boolean_setter([b for _, _, b in sub.slots]), sub.instance))
+        self._valid: dict[str, list[bool] | None] = {sub.instance: None for sub in sys_.subscriptions}
         self._pubs = [(p.node, (p.instance, p.variable)) for p in sys_.publications]
         self._record_keys = list(sys_.record)
 
@@ -105,7 +112,7 @@ class Master:
     def _set_inputs(self, name: str) -> None:
         sources, setter = self._inputs[name]
         cache = self._cache
-        setter([cache[s] for s in sources])
+        setter([cache[s] for s in sources] + self._received[name])
 
     def step_once(self, k: int) -> None:
         h, trace, cache = self.options.step, self.options.trace, self._cache
@@ -119,10 +126,13 @@ class Master:
             self.last_exchanged = k
             if trace:
                 trace("exchange", "network", k)
-            for node, srcs, set_values, set_valid, name in self._subs:
+            for node, srcs, set_valid, name in self._subs:
                 got = delivered.get(node, {})
-                set_values([got[s][0] if s in got else 0.0 for s in srcs])
-                set_valid([s in got for s in srcs])
+                self._received[name] = [got[s][0] if s in got else 0.0 for s in srcs]
+                valid = [s in got for s in srcs]
+                if valid != self._valid[name]:
+                    set_valid(valid)
+                    self._valid[name] = valid
                 if trace:
                     trace("receive", name, k)
         for name in self._ft_order:

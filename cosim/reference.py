@@ -1,70 +1,76 @@
 """Monolithic reference run: the same physics functions, no FMI and no Zenoh.
 
 It follows the master's step semantics exactly (gamma(t_k) published, messages due at t_k
-delivered, v_r(t_k) from the law, RK4 over [t_k, t_k + h]), so its numbers must equal the
-co-simulation's; it is also the baseline for the co-simulation overhead benchmark.
+delivered, v_r(t_k) from the law, RK4 over [t_k, t_k + h]) and records the same columns,
+so its results.csv must equal the co-simulation's byte for byte; it is also the baseline
+of the co-simulation overhead benchmark (same job, same file, without FMI and Zenoh).
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from fmus.physics import closed_loop as cl
 from fmus.physics.coordination import LAWS, reference_speed
-from fmus.physics.pf_controller import pf_control
 
-from .scenario import Scenario
-
-
-@dataclass(frozen=True)
-class ReferenceResult:
-    time: np.ndarray
-    signals: dict[str, np.ndarray]   # "<vehicle>.<signal>" like results.csv
+from .recorder import ResultsRecorder
+from .scenario import Scenario, coordination_instance
 
 
-def run_reference(scn: Scenario) -> ReferenceResult:
+class _Inbox:
+    """Per directed link: messages in flight, and the newest delivered (as network.Port)."""
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[int, int, float]] = []   # (deliver_step, send_step, value)
+        self.newest: tuple[int, int, float] | None = None  # (send_step, deliver_step, value)
+
+    def present(self, k: int) -> tuple[bool, float]:
+        due = [m for m in self.pending if m[0] <= k]
+        if due:
+            self.pending = [m for m in self.pending if m[0] > k]
+            deliver, send, value = max(due, key=lambda m: m[1])
+            if self.newest is None or send > self.newest[0]:
+                self.newest = (send, deliver, value)
+        fresh = self.newest is not None and k - self.newest[1] < 1
+        return fresh, self.newest[2] if fresh else 0.0
+
+
+def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
+    """Run the scenario monolithically, write results_csv; returns the recorded rows."""
     names = list(scn.vehicles)
     setups = {n: cl.auv_setup(scn.vehicles[n]) for n in names}
     ys = {n: s.y0.copy() for n, s in setups.items()}
-    subs = {n: cl.sub_steps(scn.step, s.internal_step) for n, s in setups.items()}
+    applied = {n: scn.v_L for n in names}  # the AUV's v_r input before the first step
+    outs = {n: cl.outputs(ys[n], applied[n], setups[n]) for n in names}
     sources = {n: scn.plan.in_sources(n) for n in names}
+    inbox = {(src, dst): _Inbox() for dst in names for src in sources[dst]}
     law = LAWS[scn.law]
+    picks = [cl.OUTPUT_NAMES.index(var) for var in scn.record]
+    i_gamma = cl.OUTPUT_NAMES.index("gamma")
+    columns = [c for n in names for c in [*(f"{n}.{v}" for v in scn.record), f"{coordination_instance(n)}.v_r"]]
     n_steps = int(round(scn.stop_time / scn.step))
-    pending: dict[tuple[str, str], list[tuple[int, int, float]]] = {}
-    newest: dict[tuple[str, str], tuple[int, int, float]] = {}   # (send, deliver, value)
-    out = {f"{n}.{s}": np.empty(n_steps + 1) for n in names for s in ("gamma", "v_r", "e_norm", "x", "y", "z")}
-    for k in range(n_steps + 1):
-        gammas = {n: ys[n][cl.I_GAMMA] for n in names}
-        for src in names:
-            for link in scn.plan.out_links(src):
-                deliver = scn.plan.decide(src, link.dst, k)
-                if deliver is not None:
-                    pending.setdefault((src, link.dst), []).append((deliver, k, gammas[src]))
-        v_r = {}
-        for dst in names:
-            values, valid = [], []
-            for src in sources[dst]:
-                queue = pending.get((src, dst), [])
-                due = [m for m in queue if m[0] <= k]
-                if due:
-                    pending[(src, dst)] = [m for m in queue if m[0] > k]
-                    best = max(due, key=lambda m: m[1])
-                    if (src, dst) not in newest or best[1] > newest[(src, dst)][0]:
-                        newest[(src, dst)] = (best[1], best[0], best[2])
-                got = newest.get((src, dst))
-                fresh = got is not None and k - got[1] < 1
-                values.append(got[2] if fresh else 0.0)
-                valid.append(fresh)
-            v_r[dst] = reference_speed(law, gammas[dst], values, valid, scn.k, scn.v_L, scn.tau)
-        for n in names:
-            y, s = ys[n], setups[n]
-            _, _, _, e = pf_control(y[0:13], y[cl.I_GAMMA], s.vehicle, s.path, s.control)
-            for key, value in (("gamma", y[cl.I_GAMMA]), ("v_r", v_r[n]), ("x", y[0]), ("y", y[1]), ("z", y[2]),
-                               ("e_norm", math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2))):
-                out[f"{n}.{key}"][k] = value
+    recorder = ResultsRecorder(Path(results_csv), columns, n_steps + 1)
+    try:
+        for k in range(n_steps + 1):
+            gammas = {n: outs[n][i_gamma] for n in names}
+            for src in names:
+                for link in scn.plan.out_links(src):
+                    deliver = scn.plan.decide(src, link.dst, k)
+                    if deliver is not None:
+                        inbox[(src, link.dst)].pending.append((deliver, k, gammas[src]))
+            row = [k * scn.step]
+            v_r = {}
+            for dst in names:
+                seen = [inbox[(src, dst)].present(k) for src in sources[dst]]
+                v_r[dst] = reference_speed(law, gammas[dst], [v for _, v in seen], [ok for ok, _ in seen],
+                                           scn.k, scn.v_L, scn.tau)
+                row += [outs[dst][i] for i in picks] + [v_r[dst]]
+            recorder.append(row)
             if k < n_steps:
-                n_sub, dt = subs[n]
-                ys[n] = cl.closed_loop_step(y, v_r[n], dt, n_sub, s.pf_type, s.vehicle, s.vehicle, s.path, s.control)
-    return ReferenceResult(np.arange(n_steps + 1) * scn.step, out)
+                for n in names:
+                    ys[n] = cl.step(ys[n], v_r[n], scn.step, setups[n])
+                    outs[n] = cl.outputs(ys[n], v_r[n], setups[n])
+    finally:
+        recorder.close()
+    return recorder.rows

@@ -194,7 +194,7 @@ def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path) -> System
     instances, connections, pubs, subs, record = [], [], [], [], []
     for name, start in scn.vehicles.items():
         coord = coordination_instance(name)
-        instances.append(InstanceSpec(name, auv_fmu, dict(start)))
+        instances.append(InstanceSpec(name, auv_fmu, {"v_r": scn.v_L, **start}))
         instances.append(InstanceSpec(coord, coordination_fmu,
                                       {"law": LAWS[scn.law], "k": scn.k, "v_L": scn.v_L, "tau": scn.tau},
                                       feedthrough=True))

@@ -13,13 +13,13 @@ try:
     import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
 except ImportError:  # in the source tree
     from fmus import physics
-from cpf_fmu_support import guarded, integer_parameter, real_output, real_parameter
+from cpf_fmu_support import FastRealGetters, guarded, integer_parameter, real_output, real_parameter
 
 coordination = physics.coordination
 MAX_NEIGHBOURS = 16  # slots; unused slots stay invalid
 
 
-class CpfCoordination(Fmi2Slave):
+class CpfCoordination(FastRealGetters, Fmi2Slave):
     author = "cpf-cosim"
     description = ("Coordination law of Ghabcheloo et al. 2009 for one vehicle: eq. 5.1, 6.1 "
                    "(K = k D^-1) or 6.9 (corrected form, see fmus/physics/coordination.py)")

@@ -54,6 +54,23 @@ def real_output(slave, name: str, doc: str, getter: Callable[[], float] | None =
                                  initial=Fmi2Initial.exact, description=doc, getter=getter))
 
 
+class FastRealGetters:
+    """Mixin: fmi2GetReal through a value-reference -> getter table.
+
+    pythonfmu's get_real does an isinstance check and attribute lookups per variable;
+    masters read every output every step, so this is the FMU's hot path.
+    """
+
+    def get_real(self, vrs):
+        table = self.__dict__.get("_real_getters")
+        if table is None:
+            table = self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
+        try:
+            return [table[vr]() for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)  # raises pythonfmu's own TypeError
+
+
 def guarded(method: Callable) -> Callable:
     """Log any exception with its traceback through the FMU logger, then report failure."""
     @functools.wraps(method)

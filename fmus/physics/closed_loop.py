@@ -18,7 +18,7 @@ from .params import (CKETA, CONTROL_PARAMS, PATH_PARAMS, VEHICLE_PARAMS, control
                      vehicle_array)
 from .path import closest_gamma
 from .pf_controller import pf_control
-from .vehicle import N_STATE, euler_to_quat, vehicle_rhs
+from .vehicle import N_STATE, euler_to_quat, quat_to_rot, rot_to_euler, vehicle_rhs
 
 N_CLOSED = N_STATE + 2
 I_GAMMA = N_STATE
@@ -113,3 +113,38 @@ def auv_setup(values: Mapping[str, object]) -> AuvSetup:
     y[I_GAMMA] = closest_gamma(y[0:3], pp) if v["init_gamma_closest"] else float(v["init_gamma"])
     y[I_ETA] = float(v["init_eta"]) if pf_type == PF_TYPE_I else 0.0
     return AuvSetup(y, vp, pp, cp, pf_type, internal_step)
+
+
+# The AUV's outputs, in order (name, doc [unit]); `outputs` returns values in this order.
+OUTPUTS = (
+    ("gamma", "path parameter of the virtual target, the coordination state [1]"),
+    ("gamma_dot", "d gamma/dt = v_r + eta [1/s]"),
+    ("eta", "speed tracking error eta (Type I state; 0 for Type II) [1/s]"),
+    ("x", "north position [m]"), ("y", "east position [m]"), ("z", "down position [m]"),
+    ("roll", "roll angle (ZYX) [rad]"), ("pitch", "pitch angle (ZYX) [rad]"),
+    ("yaw", "yaw angle (ZYX) [rad]"),
+    ("u", "surge velocity [m/s]"), ("v", "sway velocity [m/s]"), ("w", "heave velocity [m/s]"),
+    ("p", "roll rate [rad/s]"), ("q", "pitch rate [rad/s]"), ("r", "yaw rate [rad/s]"),
+    ("e_x", "PF error e = R^T (p - p_d), body x [m]"), ("e_y", "PF error, body y [m]"),
+    ("e_z", "PF error, body z [m]"), ("e_norm", "|e| [m]"),
+    ("u1", "surge force [N]"), ("u2_x", "roll torque [N m]"), ("u2_y", "pitch torque [N m]"),
+    ("u2_z", "yaw torque [N m]"),
+)
+OUTPUT_NAMES = tuple(name for name, _ in OUTPUTS)
+
+
+def outputs(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
+    """Output values (OUTPUTS order) at state y; v_r is the reference speed being applied."""
+    u1, u2, _, e = pf_control(y[0:N_STATE], y[I_GAMMA], setup.vehicle, setup.path, setup.control)
+    roll, pitch, yaw = rot_to_euler(quat_to_rot(y[3:7]))
+    eta = float(y[I_ETA])
+    return [float(y[I_GAMMA]), v_r + eta, eta, float(y[0]), float(y[1]), float(y[2]), roll, pitch, yaw,
+            float(y[7]), float(y[8]), float(y[9]), float(y[10]), float(y[11]), float(y[12]),
+            float(e[0]), float(e[1]), float(e[2]), math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2),
+            float(u1), float(u2[0]), float(u2[1]), float(u2[2])]
+
+
+def step(y: np.ndarray, v_r: float, step_size: float, setup: AuvSetup) -> np.ndarray:
+    """One communication step of the composite AUV (the FMU's do_step, minus FMI)."""
+    n, dt = sub_steps(step_size, setup.internal_step)
+    return closed_loop_step(y, v_r, dt, n, setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control)
