@@ -29,7 +29,7 @@ def connected_fraction(plan: NetworkPlan, nodes: Sequence[str], n_steps: int) ->
     return connected / n_steps
 
 
-def decay_rate(t: np.ndarray, err: np.ndarray, t_from: float, floor: float = 1e-12) -> float | None:
+def decay_rate(t: np.ndarray, err: np.ndarray, t_from: float, floor: float = 1e-9) -> float | None:
     """-slope of log|err| against t (least squares) for t >= t_from while |err| > floor."""
     mask = (t >= t_from) & (np.abs(err) > floor)
     if mask.sum() < 10:
