@@ -115,7 +115,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         netlog.close()
     summary = summarize(recorder.columns, recorder.rows, list(scn.vehicles), k=scn.k, v_L=scn.v_L,
                         tau=scn.tau, law=scn.law, transient=scn.transient, plan=scn.plan, step=scn.step,
-                        messages={"sent": netlog.sent, "delivered": netlog.delivered,
+                        messages={"published": (master.last_exchanged + 1) * len(system.publications),
+                                  "link_messages": netlog.sent, "delivered": netlog.delivered,
                                   "dropped": netlog.dropped},
                         wall_time=wall, steps=master.steps_done, status=status,
                         error=None if error is None else (str(error) or type(error).__name__))

@@ -66,6 +66,15 @@ def test_failing_fmu_stops_with_name_time_message_and_keeps_results(cpf, tmp_pat
     assert 0 < summary["steps"] < 12000
 
 
+def test_fmu_exception_at_initialisation_names_instance_and_reason(cpf, tmp_path):
+    """An exception inside the FMU reaches the user with its own message, not 'fatal error'."""
+    run = cpf("run", "scenarios/paper-fig5.toml", "--set", "vehicles.auv2.pf_type=3", out=tmp_path)
+    assert run.returncode == 1
+    assert "FMU instance 'auv2'" in run.stderr
+    assert "pf_type: expected 1 (Type I) or 2 (Type II), got 3" in run.stderr
+    assert run.summary["status"] == "failed" and run.summary["steps"] == 0
+
+
 def test_ctrl_c_keeps_results(build_dir, tmp_path):
     cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run",
            "scenarios/paper-fig5.toml", "--out", str(tmp_path), "--no-progress", "--no-plots"]

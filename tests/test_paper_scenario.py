@@ -104,5 +104,6 @@ def test_network_log_matches_the_schedule(paper_run):
         if status == "delivered":
             assert round(float(when) / H) == s + 50
     summary = paper_run.summary["messages"]
+    assert summary["published"] == 3 * 12001 and summary["link_messages"] == len(rows)
     assert summary["delivered"] == sum(r[4] == "delivered" for r in rows)
     assert summary["dropped"] == sum(r[4] == "dropped" for r in rows)
