@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -63,6 +64,31 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_monitor(args) -> int:
+    import json
+    from network.monitor import watch
+    endpoint, run_id = args.connect, args.run_id
+    if args.run_dir:
+        meta_path = Path(args.run_dir) / "run.json"
+        deadline = time.monotonic() + args.wait
+        while not meta_path.is_file() or "zenoh_endpoint" not in meta_path.read_text():
+            if time.monotonic() > deadline:
+                print(f"cpf monitor: {meta_path}: no running run found within {args.wait} s", file=sys.stderr)
+                return 2
+            time.sleep(0.1)
+        meta = json.loads(meta_path.read_text())
+        endpoint, run_id = endpoint or meta["zenoh_endpoint"], run_id or meta["run_id"]
+    if not endpoint or not run_id:
+        print("cpf monitor: give a run folder, or --connect ENDPOINT and --run-id ID", file=sys.stderr)
+        return 2
+    try:
+        watch(endpoint, run_id, idle=args.idle, duration=args.duration, out=sys.stdout, raw=args.raw)
+    except TimeoutError as exc:
+        print(f"cpf monitor: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     from .run import default_build_dir
     p = argparse.ArgumentParser(prog="cpf", description=__doc__)
@@ -80,6 +106,15 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
     r.set_defaults(fn=_cmd_run)
+    m = sub.add_parser("monitor", help="watch a run's network traffic live over Zenoh")
+    m.add_argument("run_dir", nargs="?", help="the run's output folder (its run.json names endpoint and run id)")
+    m.add_argument("--connect", help="Zenoh endpoint of the run, e.g. tcp/127.0.0.1:7447")
+    m.add_argument("--run-id", help="run id (key space cpf/<run_id>/**)")
+    m.add_argument("--raw", action="store_true", help="print every delivered message")
+    m.add_argument("--idle", type=float, default=5.0, help="stop after this many seconds without traffic")
+    m.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    m.add_argument("--wait", type=float, default=30.0, help="how long to wait for the run to start")
+    m.set_defaults(fn=_cmd_monitor)
     pl = sub.add_parser("plot", help="draw trajectories.png and coordination.png of a run folder")
     pl.add_argument("out_dir")
     pl.set_defaults(fn=_cmd_plot)

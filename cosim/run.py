@@ -79,7 +79,6 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
             "step": scn.step, "stop_time": scn.stop_time, "overrides": list(options.overrides),
             "paths": {v: {p: float(start[p]) for p in ("c1", "c2", "T", "phi_d", "z0") if p in start}
                       for v, start in scn.vehicles.items()}}
-    (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
 
     master_options = MasterOptions(step=scn.step, stop_time=scn.stop_time, extract_dir=extract_dir,
                                    progress=options.progress)
@@ -93,6 +92,9 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     status, error, started = "completed", None, time.perf_counter()
     try:
         with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog) as network:
+            # Where to watch the run live (cpf monitor, or any Zenoh subscriber).
+            meta.update(run_id=run_id, zenoh_endpoint=network.endpoint)
+            (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
             master.network = network
             master.setup()
             try:
@@ -110,6 +112,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         status, error = "failed", exc
     finally:
         wall = time.perf_counter() - started
+        if "run_id" not in meta:  # the network never came up: still say what was run
+            (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         master.close()
         recorder.close()
         netlog.close()

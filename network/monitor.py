@@ -1,0 +1,77 @@
+"""Watch a run's network traffic live: a plain Zenoh subscriber on cpf/<run_id>/net/**.
+
+Any Zenoh client can do the same; this one decodes the payloads (network/emulator.py
+documents the key space) and prints per-link counts, or every message with `raw`.
+It stops by itself when the run ends (no traffic for `idle` seconds) or after `duration`.
+"""
+from __future__ import annotations
+
+import struct
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable, TextIO
+
+import zenoh
+
+from .zenoh_config import peer_config
+
+RX = struct.Struct("<qqd")
+CLOCK = struct.Struct("<q")
+
+
+@dataclass
+class Traffic:
+    delivered: Counter = field(default_factory=Counter)   # (src, dst) -> messages
+    last_value: dict = field(default_factory=dict)        # (src, dst) -> (send_step, value)
+    watermark: int = -1
+
+    @property
+    def total(self) -> int:
+        return sum(self.delivered.values())
+
+
+def watch(endpoint: str, run_id: str, *, idle: float = 5.0, duration: float | None = None,
+          every: float = 1.0, out: TextIO | None = None, raw: bool = False,
+          connect_timeout: float = 10.0) -> Traffic:
+    """Subscribe to the run at `endpoint` and report; returns what was seen."""
+    traffic = Traffic()
+    prefix = f"cpf/{run_id}/net/"
+    write: Callable[[str], None] = (lambda text: (out.write(text + "\n"), out.flush())) if out else (lambda text: None)
+    with zenoh.open(peer_config(connect=[endpoint])) as session:
+        sub = session.declare_subscriber(prefix + "**", zenoh.handlers.FifoChannel(65536))
+        try:
+            start = last_seen = last_report = time.monotonic()
+            while True:
+                sample = sub.try_recv()
+                now = time.monotonic()
+                if sample is None:
+                    if traffic.total == 0 and traffic.watermark < 0 and now - start > connect_timeout:
+                        raise TimeoutError(f"no traffic from run {run_id!r} at {endpoint} within {connect_timeout} s")
+                    if traffic.total and now - last_seen > idle:
+                        break
+                    if duration is not None and now - start > duration:
+                        break
+                    time.sleep(0.002)
+                else:
+                    last_seen = now
+                    key = str(sample.key_expr)[len(prefix):]
+                    parts = key.split("/")
+                    data = sample.payload.to_bytes()
+                    if parts[0] == "rx" and len(parts) == 3 and len(data) == RX.size:
+                        send, deliver, value = RX.unpack(data)
+                        link = (parts[2], parts[1])
+                        traffic.delivered[link] += 1
+                        traffic.last_value[link] = (send, value)
+                        if raw:
+                            write(f"{link[0]} -> {link[1]}  sent step {send}  due step {deliver}  gamma {value!r}")
+                    elif parts[0] == "clock" and len(data) == CLOCK.size:
+                        traffic.watermark = max(traffic.watermark, CLOCK.unpack(data)[0])
+                if not raw and now - last_report >= every and traffic.total:
+                    last_report = now
+                    links = "  ".join(f"{s}->{d} {n}" for (s, d), n in sorted(traffic.delivered.items()))
+                    write(f"watermark step {traffic.watermark}  delivered {traffic.total}  {links}")
+        finally:
+            sub.undeclare()
+    write(f"done: {traffic.total} messages delivered, last watermark step {traffic.watermark}")
+    return traffic
