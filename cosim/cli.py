@@ -46,7 +46,10 @@ def _cmd_run(args) -> int:
     if "final_gamma_dot" in s:
         print("final gamma_dot: " + ", ".join(f"{v} {x:.6f}" for v, x in s["final_gamma_dot"].items())
               + f" (v_L* = {s['v_L_star']:.6f})")
-        print("final coordination errors: " + ", ".join(f"{p} {x:.3e}" for p, x in s["final_coordination_errors"].items()))
+        first = s["vehicles"][0]
+        pairs = {p: x for p, x in s["final_coordination_errors"].items() if p.startswith(first + "-")}
+        print("final coordination errors: " + ", ".join(f"{p} {x:.3e}" for p, x in pairs.items())
+              + f" (max over all pairs {s['max_final_coordination_error']:.3e})")
     if outcome.error is not None:
         print(f"cpf run: {s['status']}: {outcome.error}", file=sys.stderr)
         return 130 if s["status"] == "interrupted" else 1
