@@ -30,13 +30,22 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .run import RunOptions, run_scenario
+    from .run import DistributedRun, RunOptions, run_scenario
     from .scenario import ScenarioError
     scenario = Path(args.scenario)
     out = Path(args.out) if args.out else Path("out") / scenario.stem
+    distributed = None
+    if args.distributed:
+        if bool(args.spawn_local) == bool(args.nodes):
+            print("cpf run: --distributed needs either --spawn-local N or --nodes N", file=sys.stderr)
+            return 2
+        distributed = DistributedRun(nodes=args.spawn_local or args.nodes, spawn_local=bool(args.spawn_local),
+                                     listen=args.listen, step_timeout=args.step_timeout,
+                                     join_timeout=args.join_timeout, zenoh_config=args.zenoh_config)
     try:
         outcome = run_scenario(scenario, RunOptions(out, args.build_dir, tuple(args.set),
-                                                    progress=not args.no_progress, plots=not args.no_plots))
+                                                    progress=not args.no_progress, plots=not args.no_plots,
+                                                    run_id=args.run_id, distributed=distributed))
     except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
         print(f"cpf run: {exc}", file=sys.stderr)
         return 2
@@ -65,6 +74,12 @@ def _cmd_plot(args) -> int:
         print(f"cpf plot: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _cmd_node(args) -> int:
+    from .node import serve
+    return serve(args.connect, args.listen, args.run_id, args.name, args.build_dir, wait=args.wait,
+                 config_file=args.zenoh_config)
 
 
 def _cmd_monitor(args) -> int:
@@ -108,7 +123,25 @@ def parser() -> argparse.ArgumentParser:
                    help="override a scenario value, e.g. --set network.delay=2.0 (repeatable)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
+    r.add_argument("--run-id", help="key-space name of this run (default: scenario name + random)")
+    r.add_argument("--distributed", action="store_true", help="host the FMUs in `cpf node` processes")
+    r.add_argument("--spawn-local", type=int, default=0, metavar="N", help="start N nodes on this machine")
+    r.add_argument("--nodes", type=int, default=0, metavar="N",
+                   help="wait for N nodes named node1..nodeN started by hand (see `cpf node`)")
+    r.add_argument("--listen", help="master endpoint for nodes, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:<free>)")
+    r.add_argument("--zenoh-config", type=Path, help="Zenoh configuration file (TLS, authentication, access control)")
+    r.add_argument("--step-timeout", type=float, default=10.0, help="s a node may take for one step")
+    r.add_argument("--join-timeout", type=float, default=60.0, help="s to wait for every node to join")
     r.set_defaults(fn=_cmd_run)
+    n = sub.add_parser("node", help="host FMU instances of a distributed run")
+    n.add_argument("--connect", action="append", default=[], required=True, metavar="ENDPOINT",
+                   help="the master's endpoint, e.g. tcp/192.0.2.10:7447")
+    n.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    n.add_argument("--run-id", required=True)
+    n.add_argument("--name", required=True, help="node name, node1..nodeN")
+    n.add_argument("--zenoh-config", type=Path)
+    n.add_argument("--wait", type=float, default=60.0, help="s to wait for the master before giving up")
+    n.set_defaults(fn=_cmd_node)
     m = sub.add_parser("monitor", help="watch a run's network traffic live over Zenoh")
     m.add_argument("run_dir", nargs="?", help="the run's output folder (its run.json names endpoint and run id)")
     m.add_argument("--connect", help="Zenoh endpoint of the run, e.g. tcp/127.0.0.1:7447")

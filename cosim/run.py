@@ -36,12 +36,25 @@ def default_build_dir() -> Path:
 
 
 @dataclass(frozen=True)
+class DistributedRun:
+    """Where the instances live: vehicles round-robin over `nodes` node processes."""
+    nodes: int
+    spawn_local: bool = True                  # start the nodes here, else wait for them
+    listen: str | None = None                 # master endpoint; default tcp/127.0.0.1:<free port>
+    step_timeout: float = 10.0                # s a node may take for one step
+    join_timeout: float = 60.0                # s to wait for every node
+    zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
+
+
+@dataclass(frozen=True)
 class RunOptions:
     out_dir: Path
     build_dir: Path
     overrides: tuple[str, ...] = ()
     progress: bool = True
     plots: bool = True
+    run_id: str | None = None
+    distributed: DistributedRun | None = None
 
 
 @dataclass(frozen=True)
@@ -65,6 +78,83 @@ def _stop_on_sigint(master: Master):
         signal.signal(signal.SIGINT, previous)
 
 
+class _Driver:
+    """Whichever master ran the steps (in-process or distributed), for the summary."""
+
+    def __init__(self, master: Master):
+        self.current = master
+
+
+def _write_meta(meta: dict, out: Path, run_id: str, endpoint: str) -> None:
+    # Where to watch the run live (cpf monitor, or any Zenoh subscriber).
+    meta.update(run_id=run_id, zenoh_endpoint=endpoint)
+    (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def _run_in_process(driver: _Driver, scn, netlog, run_id: str, meta: dict, out: Path) -> None:
+    master = driver.current
+    with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog) as network:
+        _write_meta(meta, out, run_id, network.endpoint)
+        master.network = network
+        master.setup()
+        try:
+            master.run()
+        except BaseException:
+            try:  # log the messages already sent, but never mask the real error
+                network.drain(master.last_exchanged, timeout=2.0)
+            except Exception:
+                pass
+            raise
+        network.drain(master.last_exchanged)
+
+
+def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_id: str, meta: dict,
+                     out: Path, options: "RunOptions") -> None:
+    import zenoh
+
+    from network.emulator import Emulator
+    from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
+
+    from .distributed import DistributedMaster, DistributedOptions, placement_round_robin, reap, spawn_nodes
+    from .scenario import coordination_instance
+
+    dist = options.distributed
+    endpoint = dist.listen or loopback_endpoint(free_tcp_port())
+    vehicles = placement_round_robin(list(scn.vehicles), dist.nodes)
+    placement = {node: [i for v in vs for i in (v, coordination_instance(v))] for node, vs in vehicles.items()}
+    procs = []
+    if dist.zenoh_config is not None:
+        config = zenoh.Config.from_file(str(dist.zenoh_config))
+        config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    else:
+        config = peer_config(listen=[endpoint])
+    with zenoh.open(config) as session:
+        emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
+        dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
+                                    DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout),
+                                    {name: path for name, path in fmus.items()})
+        driver.current = dmaster
+        _write_meta(meta, out, run_id, endpoint)
+        meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
+        (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+        try:
+            if dist.spawn_local:
+                procs = spawn_nodes(list(placement), endpoint, run_id, options.build_dir)
+            with _stop_on_sigint(dmaster):
+                dmaster.join()
+                try:
+                    dmaster.run()
+                finally:
+                    try:  # every sent message into network.csv
+                        emulator.pump(until_step=dmaster.last_exchanged + scn.plan.min_delay_steps, timeout=2.0)
+                    except Exception:
+                        pass
+        finally:
+            dmaster.close()
+            emulator.close()
+            reap(procs)
+
+
 def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     fmus = build_all(options.build_dir)
     extract_dir = Path(options.build_dir) / "extracted"
@@ -86,29 +176,19 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     n_rows = int(round(scn.stop_time / scn.step)) + 1
     recorder = ResultsRecorder(out / "results.csv", columns, n_rows)
     netlog = NetworkLog(out / "network.csv", scn.step)
-    run_id = f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
+    run_id = options.run_id or f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
     models = {fmus["CpfAuv"]: auv_model, fmus["CpfCoordination"]: coord_model}
     master = Master(system, master_options, None, recorder, models)
+    driver = _Driver(master)
     status, error, started = "completed", None, time.perf_counter()
     try:
-        with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog) as network:
-            # Where to watch the run live (cpf monitor, or any Zenoh subscriber).
-            meta.update(run_id=run_id, zenoh_endpoint=network.endpoint)
-            (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
-            master.network = network
-            master.setup()
-            try:
-                master.run()
-            except BaseException:
-                try:  # log the messages already sent, but never mask the real error
-                    network.drain(master.last_exchanged, timeout=2.0)
-                except Exception:
-                    pass
-                raise
-            network.drain(master.last_exchanged)
+        if options.distributed is not None:
+            _run_distributed(driver, scn, system, fmus, recorder, netlog, run_id, meta, out, options)
+        else:
+            _run_in_process(driver, scn, netlog, run_id, meta, out)
     except KeyboardInterrupt as exc:
         status, error = "interrupted", exc
-    except Exception as exc:  # FMU failure, network timeout...: keep what we have
+    except Exception as exc:  # FMU failure, network timeout, node failure...: keep what we have
         status, error = "failed", exc
     finally:
         wall = time.perf_counter() - started
@@ -117,6 +197,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         master.close()
         recorder.close()
         netlog.close()
+    master = driver.current
     summary = summarize(recorder.columns, recorder.rows, list(scn.vehicles), k=scn.k, v_L=scn.v_L,
                         tau=scn.tau, law=scn.law, transient=scn.transient, plan=scn.plan, step=scn.step,
                         messages={"published": (master.last_exchanged + 1) * len(system.publications),

@@ -1,0 +1,285 @@
+"""Distributed runs: FMU instances hosted by `cpf node` processes, driven over Zenoh.
+
+The master keeps the schedule, the network emulator and the results; each node runs the
+ordinary Master loop (cosim/master.py) on its share of the System, one macro step per
+command.  The gamma messages travel node -> emulator -> node over Zenoh exactly as in a
+single process, so a distributed run gives the same numbers, value for value.
+
+Key space of a run (besides the emulator's cpf/<run_id>/net/**):
+  cpf/<run_id>/alive/<node>, cpf/<run_id>/alive/master   liveliness tokens
+  cpf/<run_id>/node/<node>/setup    master -> node  JSON: instances, FMUs (base64), plan
+  cpf/<run_id>/node/<node>/ready    node -> master  empty: FMUs initialised, ports joined
+  cpf/<run_id>/node/<node>/cmd      master -> node  <q step (-1: stop)
+  cpf/<run_id>/node/<node>/reply    node -> master  <qq step, status, then row doubles or
+                                                    (status 1) a UTF-8 error message
+One exchange per node and communication step, not one per variable.
+"""
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import struct
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import zenoh
+
+from network.emulator import Emulator, NetworkTimeout
+from network.schedule import NetworkPlan
+
+from .system import System
+
+CMD = struct.Struct("<q")
+REPLY_HEAD = struct.Struct("<qq")
+STOP = -1
+
+
+class NodeFailure(RuntimeError):
+    """A node died, did not answer in time, or reported an error."""
+
+
+def key(run_id: str, *parts: str) -> str:
+    return "/".join(("cpf", run_id, *parts))
+
+
+def placement_round_robin(vehicles: Sequence[str], n_nodes: int) -> dict[str, list[str]]:
+    """Vehicle i on node (i mod n): its AUV and coordination FMUs stay together."""
+    nodes: dict[str, list[str]] = {f"node{j + 1}": [] for j in range(n_nodes)}
+    for i, vehicle in enumerate(vehicles):
+        nodes[f"node{i % n_nodes + 1}"].append(vehicle)
+    return {n: v for n, v in nodes.items() if v}
+
+
+def split_system(system: System, instances: set[str]) -> System:
+    """The part of `system` hosted on one node; connections must not cross nodes."""
+    for c in system.connections:
+        if (c.src in instances) != (c.dst in instances):
+            raise ValueError(f"connection {c.src}.{c.src_var} -> {c.dst}.{c.dst_var} crosses nodes: "
+                             "place both instances on the same node (signals between nodes go over the network)")
+    return System(tuple(s for s in system.instances if s.name in instances),
+                  tuple(c for c in system.connections if c.dst in instances),
+                  tuple(p for p in system.publications if p.instance in instances),
+                  tuple(s for s in system.subscriptions if s.instance in instances),
+                  tuple(r for r in system.record if r[0] in instances))
+
+
+def system_to_json(system: System) -> dict:
+    return {"instances": [{"name": s.name, "fmu": Path(s.fmu).name, "start": dict(s.start),
+                           "feedthrough": s.feedthrough} for s in system.instances],
+            "connections": [[c.src, c.src_var, c.dst, c.dst_var] for c in system.connections],
+            "publications": [[p.node, p.instance, p.variable] for p in system.publications],
+            "subscriptions": [[s.node, s.instance, [list(t) for t in s.slots]] for s in system.subscriptions],
+            "record": [list(r) for r in system.record]}
+
+
+@dataclass(frozen=True)
+class DistributedOptions:
+    step: float
+    stop_time: float
+    step_timeout: float = 10.0      # s of wall time a node may take for one step
+    join_timeout: float = 30.0      # s to wait for every node to announce itself and get ready
+
+
+class _NodeLink:
+    def __init__(self, session: zenoh.Session, run_id: str, name: str):
+        self.name = name
+        self.cmd = session.declare_publisher(key(run_id, "node", name, "cmd"),
+                                             congestion_control=zenoh.CongestionControl.BLOCK)
+        self.setup = session.declare_publisher(key(run_id, "node", name, "setup"),
+                                               congestion_control=zenoh.CongestionControl.BLOCK)
+        self.reply = session.declare_subscriber(key(run_id, "node", name, "reply"),
+                                                zenoh.handlers.FifoChannel(1024))
+        self.ready = session.declare_subscriber(key(run_id, "node", name, "ready"),
+                                                zenoh.handlers.FifoChannel(16))
+
+    def close(self) -> None:
+        for entity in (self.cmd, self.setup, self.reply, self.ready):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+
+
+class DistributedMaster:
+    """Drives the nodes in lockstep and pumps the emulator while it waits."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, system: System, placement: Mapping[str, Sequence[str]],
+                 plan: NetworkPlan, emulator: Emulator, recorder, options: DistributedOptions,
+                 fmu_files: Mapping[str, Path], freshness_steps: int = 1):
+        self.session, self.run_id, self.system, self.plan = session, run_id, system, plan
+        self.emulator, self.recorder, self.options = emulator, recorder, options
+        self.placement = {n: list(i) for n, i in placement.items()}
+        self.fmu_files, self.freshness_steps = dict(fmu_files), freshness_steps
+        self.n_steps = int(round(options.stop_time / options.step))
+        self.steps_done = 0
+        self.last_exchanged = -1
+        self._stop_requested = False
+        self._alive: set[str] = set()
+        self._closing = False
+        self._liveliness = session.liveliness().declare_subscriber(
+            key(run_id, "alive", "*"), history=True, handler=zenoh.handlers.FifoChannel(1024))
+        self._token = session.liveliness().declare_token(key(run_id, "alive", "master"))
+        self._links = {n: _NodeLink(session, run_id, n) for n in self.placement}
+        self._parts = {n: split_system(system, set(i)) for n, i in self.placement.items()}
+        self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
+        global_columns = [f"{i}.{v}" for i, v in system.record]
+        position = {c: j for j, c in enumerate(global_columns)}
+        self._slots = {n: [position[c] for c in cols] for n, cols in self._columns.items()}
+
+    def request_stop(self) -> None:
+        self._stop_requested = True
+
+    def _poll_liveliness(self) -> None:
+        while (sample := self._liveliness.try_recv()) is not None:
+            name = str(sample.key_expr).rsplit("/", 1)[-1]
+            if name == "master":
+                continue
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._alive.discard(name)
+                if name in self._links and not self._closing:
+                    raise NodeFailure(f"node '{name}' is gone (liveliness token dropped) at t = "
+                                      f"{self.steps_done * self.options.step:.6g} s (step {self.steps_done})")
+            else:
+                self._alive.add(name)
+
+    def join(self) -> None:
+        """Wait for every node, send each its share, wait until all are initialised."""
+        deadline = time.monotonic() + self.options.join_timeout
+        while not set(self._links) <= self._alive:
+            self._poll_liveliness()
+            if time.monotonic() > deadline:
+                missing = sorted(set(self._links) - self._alive)
+                raise NodeFailure(f"node(s) {', '.join(missing)} did not join run '{self.run_id}' "
+                                  f"within {self.options.join_timeout} s")
+            time.sleep(0.005)
+        blobs = {Path(p).name: base64.b64encode(Path(p).read_bytes()).decode() for p in self.fmu_files.values()}
+        for name, link in self._links.items():
+            part = self._parts[name]
+            used = {Path(s.fmu).name for s in part.instances}
+            link.setup.put(json.dumps({
+                "system": system_to_json(part), "fmus": {f: blobs[f] for f in used},
+                "step": self.options.step, "stop_time": self.options.stop_time,
+                "nodes": list(self.plan.nodes), "sources": {p.node: list(self.plan.in_sources(p.node))
+                                                            for p in part.publications},
+                "freshness_steps": self.freshness_steps, "step_timeout": self.options.step_timeout,
+            }).encode())
+        ready: set[str] = set()
+        while ready != set(self._links):
+            self.emulator.serve_handshake()
+            self._poll_liveliness()
+            for name, link in self._links.items():
+                while (sample := link.ready.try_recv()) is not None:
+                    text = sample.payload.to_bytes().decode()
+                    if text:
+                        raise NodeFailure(f"node '{name}' failed during set-up: {text}")
+                    ready.add(name)
+            if time.monotonic() > deadline:
+                raise NodeFailure(f"node(s) {', '.join(sorted(set(self._links) - ready))} not ready "
+                                  f"within {self.options.join_timeout} s")
+            time.sleep(0.0005)
+
+    def run(self) -> int:
+        h, width = self.options.step, len(self.recorder.columns)
+        for k in range(self.n_steps + 1):
+            if self._stop_requested:
+                raise KeyboardInterrupt(f"interrupted at t = {k * h:.6g} s (step {k})")
+            for link in self._links.values():
+                link.cmd.put(CMD.pack(k))
+            row = [0.0] * width
+            row[0] = k * h
+            pending = set(self._links)
+            deadline = time.monotonic() + self.options.step_timeout
+            polls = 0
+            while pending:
+                self.emulator.pump()
+                got = False
+                for name in list(pending):
+                    sample = self._links[name].reply.try_recv()
+                    if sample is None:
+                        continue
+                    got = True
+                    data = sample.payload.to_bytes()
+                    step, status = REPLY_HEAD.unpack_from(data)
+                    if status != 0:
+                        raise NodeFailure(f"node '{name}' failed at t = {k * h:.6g} s: "
+                                          f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
+                    if step != k:
+                        raise NodeFailure(f"node '{name}' answered step {step} to step {k}")
+                    values = struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size)
+                    for j, v in zip(self._slots[name], values):
+                        row[j + 1] = v
+                    pending.discard(name)
+                if not got:
+                    self._poll_liveliness()
+                    if time.monotonic() > deadline:
+                        raise NodeFailure(f"node(s) {', '.join(sorted(pending))} did not answer step {k} "
+                                          f"(t = {k * h:.6g} s) within {self.options.step_timeout} s")
+                    polls += 1
+                    if polls > 200:
+                        time.sleep(0.00005)
+            self.last_exchanged = k
+            self.recorder.append(row)
+            self.steps_done = k if k == self.n_steps else k + 1
+        return self.steps_done
+
+    def close(self, grace: float = 2.0) -> None:
+        """Stop every node, give them `grace` s to leave (their tokens drop), then undeclare."""
+        self._closing = True
+        for link in self._links.values():
+            try:
+                link.cmd.put(CMD.pack(STOP))
+            except Exception:
+                pass
+        deadline = time.monotonic() + grace
+        while self._alive & set(self._links) and time.monotonic() < deadline:
+            self._poll_liveliness()
+            time.sleep(0.005)
+        for link in self._links.values():
+            link.close()
+        for entity in (self._liveliness, self._token):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+
+
+def spawn_nodes(names: Sequence[str], endpoint: str, run_id: str, build_dir: Path) -> list[subprocess.Popen]:
+    """Start `cpf node` processes on this machine (their output goes to our stderr)."""
+    procs = []
+    for name in names:
+        cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "node",
+               "--connect", endpoint, "--run-id", run_id, "--name", name]
+        procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
+    return procs
+
+
+def reap(procs: Sequence[subprocess.Popen], grace: float = 5.0) -> None:
+    """No stray processes: wait a little, then terminate, then kill."""
+    deadline = time.monotonic() + grace
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+    for proc in procs:
+        try:
+            proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def fmu_cache_path(build_dir: Path, name: str, blob: bytes) -> Path:
+    digest = hashlib.sha256(blob).hexdigest()[:16]
+    path = Path(build_dir) / "received" / f"{Path(name).stem}-{digest}" / name
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(blob)
+        tmp.rename(path)
+    return path

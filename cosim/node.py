@@ -1,0 +1,155 @@
+"""`cpf node`: host FMU instances of a distributed run and step them when the master says.
+
+The node announces itself with a liveliness token, receives its share of the System and
+the FMUs themselves from the master (so another host needs only cpf installed), joins the
+network emulator through its own ports, then runs the ordinary Master loop one step per
+command.  It exits by itself when the master's token goes away or no command comes in time.
+"""
+from __future__ import annotations
+
+import base64
+import json
+import struct
+import sys
+import time
+from pathlib import Path
+from typing import Mapping, Sequence
+
+try:  # numba first, as in the single-process runner (DESIGN.md)
+    import numba  # noqa: F401
+except ImportError:
+    pass
+import zenoh
+
+from network.emulator import Port
+from network.zenoh_config import peer_config
+
+from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key
+from .master import Master, MasterOptions
+from .system import Connection, InstanceSpec, Publication, Subscription, System
+
+
+class _Ports:
+    """The node's side of the network: send this node's values, receive what is due."""
+
+    def __init__(self, ports: Mapping[str, Port], timeout: float):
+        self.ports, self.timeout = dict(ports), timeout
+
+    def exchange(self, step, values):
+        for name, port in self.ports.items():
+            port.send(step, values[name])
+        return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
+
+
+class _LastRow:
+    columns: list[str] = []
+
+    def __init__(self) -> None:
+        self.row: list[float] = []
+
+    def append(self, row) -> None:
+        self.row = row
+
+
+def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
+    return System(
+        tuple(InstanceSpec(i["name"], fmus[i["fmu"]], i["start"], i["feedthrough"]) for i in spec["instances"]),
+        tuple(Connection(*c) for c in spec["connections"]),
+        tuple(Publication(*p) for p in spec["publications"]),
+        tuple(Subscription(s[0], s[1], tuple(tuple(t) for t in s[2])) for s in spec["subscriptions"]),
+        tuple(tuple(r) for r in spec["record"]))
+
+
+def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str, build_dir: Path,
+          wait: float = 60.0, config_file: Path | None = None) -> int:
+    """Run one node until the master stops it; returns a process exit code."""
+    def say(text: str) -> None:
+        print(f"cpf node {name}: {text}", file=sys.stderr, flush=True)
+
+    if config_file is not None:
+        config = zenoh.Config.from_file(str(config_file))
+        for endpoint_key, values in (("connect/endpoints", connect), ("listen/endpoints", listen)):
+            if values:
+                config.insert_json5(endpoint_key, json.dumps(list(values)))
+    else:
+        config = peer_config(listen=listen, connect=connect)
+    with zenoh.open(config) as session:
+        base = key(run_id, "node", name)
+        setup_sub = session.declare_subscriber(base + "/setup", zenoh.handlers.FifoChannel(4))
+        cmd_sub = session.declare_subscriber(base + "/cmd", zenoh.handlers.FifoChannel(1 << 16))
+        reply = session.declare_publisher(base + "/reply", congestion_control=zenoh.CongestionControl.BLOCK)
+        ready = session.declare_publisher(base + "/ready", congestion_control=zenoh.CongestionControl.BLOCK)
+        master_alive = session.liveliness().declare_subscriber(
+            key(run_id, "alive", "master"), history=True, handler=zenoh.handlers.FifoChannel(16))
+        token = session.liveliness().declare_token(key(run_id, "alive", name))
+        master = None
+        ports: dict[str, Port] = {}
+        seen_master = False
+
+        def master_gone() -> bool:
+            nonlocal seen_master
+            while (s := master_alive.try_recv()) is not None:
+                if s.kind == zenoh.SampleKind.DELETE:
+                    return True
+                seen_master = True
+            return False
+
+        try:
+            deadline = time.monotonic() + wait
+            while (sample := setup_sub.try_recv()) is None:
+                if master_gone() or time.monotonic() > deadline:
+                    say(f"no set-up from a master of run '{run_id}' within {wait} s: exiting")
+                    return 3
+                time.sleep(0.005)
+            spec = json.loads(sample.payload.to_bytes())
+            try:
+                fmus = {fname: fmu_cache_path(build_dir, fname, base64.b64decode(blob))
+                        for fname, blob in spec["fmus"].items()}
+                system = _system(spec["system"], fmus)
+                for node, sources in spec["sources"].items():
+                    port = Port(session, run_id, node, sources, spec["freshness_steps"])
+                    ports[node] = port
+                    port.handshake(timeout=wait)
+                options = MasterOptions(step=spec["step"], stop_time=spec["stop_time"],
+                                        extract_dir=Path(build_dir) / "extracted", progress=False)
+                master = Master(system, options, _Ports(ports, spec["step_timeout"]), _LastRow())
+                master.setup()
+            except Exception as exc:
+                ready.put(f"{type(exc).__name__}: {exc}".encode())
+                say(f"set-up failed: {exc}")
+                return 1
+            ready.put(b"")
+            last_command = time.monotonic()
+            while True:
+                sample = cmd_sub.try_recv()
+                if sample is None:
+                    if master_gone():
+                        say("the master is gone: exiting")
+                        return 3
+                    if time.monotonic() - last_command > wait:
+                        say(f"no command from the master within {wait} s: exiting")
+                        return 3
+                    time.sleep(0.00002)
+                    continue
+                last_command = time.monotonic()
+                (k,) = CMD.unpack(sample.payload.to_bytes())
+                if k == STOP:
+                    return 0
+                try:
+                    master.step_once(k)
+                except Exception as exc:  # the FMU's error, with its name, time and log
+                    reply.put(REPLY_HEAD.pack(k, 1) + str(exc).encode())
+                    say(f"failed at step {k}: {exc}")
+                    return 1
+                row = master.recorder.row
+                reply.put(REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:]))
+        finally:
+            if master is not None:
+                master.close()
+            for port in ports.values():
+                port.close()
+            for entity in (token, master_alive, setup_sub, cmd_sub, reply, ready):
+                try:
+                    entity.undeclare()
+                except Exception:
+                    pass
