@@ -1,0 +1,171 @@
+"""Distributed runs over Zenoh across real processes: same numbers, and every fault ends
+with a clear message within a bounded time, partial results kept, no stray processes."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+SCENARIO = "scenarios/paper-fig5.toml"
+
+
+def _cli(build_dir: Path, *args: str) -> list[str]:
+    return [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), *args]
+
+
+def _popen(cmd, **kw) -> subprocess.Popen:
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _rows(path: Path) -> int:
+    return max(0, path.read_text().count("\n") - 1) if path.exists() else 0
+
+
+def _wait_rows(path: Path, n: int, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while _rows(path) < n:
+        assert time.monotonic() < deadline, f"{path} never reached {n} rows"
+        time.sleep(0.02)
+
+
+def _no_stray(procs) -> None:
+    for p in procs:
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            pytest.fail(f"process {p.args} did not exit by itself")
+
+
+def test_distributed_run_equals_the_in_process_run(cpf, tmp_path):
+    """Master + emulator in one process, three vehicle nodes in three more."""
+    local = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=300", out=tmp_path / "local")
+    dist = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=300", "--distributed",
+               "--spawn-local", "3", out=tmp_path / "dist")
+    assert local.returncode == 0 and dist.returncode == 0, dist.stderr
+    assert (tmp_path / "dist" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
+    assert (tmp_path / "dist" / "network.csv").read_bytes() == (tmp_path / "local" / "network.csv").read_bytes()
+    meta = json.loads((tmp_path / "dist" / "run.json").read_text())
+    assert meta["nodes"] == {"node1": ["auv1"], "node2": ["auv2"], "node3": ["auv3"]}
+
+
+def _start(build_dir, tmp_path, n_nodes, *, node_names=None, run_id=None, node_run_id=None, extra=()):
+    run_id = run_id or f"fault-{uuid.uuid4().hex[:8]}"
+    port = __import__("network.zenoh_config", fromlist=["free_tcp_port"]).free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    master = _popen(_cli(build_dir, "run", SCENARIO, "--out", str(tmp_path), "--no-progress", "--no-plots",
+                         "--distributed", "--nodes", str(n_nodes), "--listen", endpoint, "--run-id", run_id,
+                         *extra))
+    nodes = [_popen(_cli(build_dir, "node", "--connect", endpoint, "--run-id", node_run_id or run_id,
+                         "--name", name, "--wait", "10"))
+             for name in (node_names or [f"node{i + 1}" for i in range(n_nodes)])]
+    return master, nodes
+
+
+def test_node_killed_mid_run(build_dir, tmp_path):
+    master, nodes = _start(build_dir, tmp_path, 3)
+    _wait_rows(tmp_path / "results.csv", 500)
+    nodes[1].send_signal(signal.SIGKILL)
+    killed_at = time.monotonic()
+    out, err = master.communicate(timeout=60)
+    assert time.monotonic() - killed_at < 15
+    assert master.returncode == 1
+    assert "node 'node2' is gone" in err and "t = " in err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "failed" and 500 <= summary["steps"] < 12000
+    assert _rows(tmp_path / "results.csv") >= 500
+    _no_stray([nodes[0], nodes[2]])
+
+
+def test_node_stalled(build_dir, tmp_path):
+    master, nodes = _start(build_dir, tmp_path, 3, extra=("--step-timeout", "2"))
+    _wait_rows(tmp_path / "results.csv", 300)
+    nodes[2].send_signal(signal.SIGSTOP)
+    try:
+        out, err = master.communicate(timeout=60)
+        assert master.returncode == 1
+        assert "node3" in err and "did not answer step" in err and "within 2.0 s" in err
+        assert json.loads((tmp_path / "summary.json").read_text())["status"] == "failed"
+    finally:
+        nodes[2].send_signal(signal.SIGCONT)
+    _no_stray(nodes)  # the stalled one too: it finds the master gone and leaves
+
+
+def test_node_for_another_run(build_dir, tmp_path):
+    master, nodes = _start(build_dir, tmp_path, 1, node_run_id="some-other-run", extra=("--join-timeout", "3"))
+    out, err = master.communicate(timeout=60)
+    assert master.returncode == 1 and "node(s) node1 did not join run" in err and "within 3.0 s" in err
+    node_out, node_err = nodes[0].communicate(timeout=30)
+    assert nodes[0].returncode == 3 and "no set-up from a master of run 'some-other-run'" in node_err
+
+
+def test_master_with_a_node_missing(build_dir, tmp_path):
+    master, nodes = _start(build_dir, tmp_path, 2, node_names=["node1"], extra=("--join-timeout", "3"))
+    out, err = master.communicate(timeout=60)
+    assert master.returncode == 1 and "node(s) node2 did not join" in err
+    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "failed"
+    _no_stray(nodes)
+
+
+def test_nodes_leave_when_the_master_dies(build_dir, tmp_path):
+    master, nodes = _start(build_dir, tmp_path, 2)
+    _wait_rows(tmp_path / "results.csv", 200)
+    master.send_signal(signal.SIGKILL)
+    master.wait(timeout=10)
+    _no_stray(nodes)
+    for node in nodes:
+        assert "master is gone" in node.stderr.read()
+
+
+def _can_make_namespaces() -> str | None:
+    if os.geteuid() != 0:
+        return "needs root to create network namespaces"
+    if shutil.which("ip") is None:
+        return "needs iproute2 (ip)"
+    probe = subprocess.run(["ip", "netns", "add", "cpf-probe"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        return f"cannot create a network namespace: {probe.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", "cpf-probe"], capture_output=True)
+    return None
+
+
+@pytest.mark.skipif(_can_make_namespaces() is not None, reason=str(_can_make_namespaces()))
+def test_nodes_in_another_network_namespace(build_dir, tmp_path):
+    """Two hosts on a veth pair made here: the master in one namespace, the nodes in the
+    other, joining it over TCP at the master's own address (no loopback shortcut)."""
+    a, b = f"cpfa{os.getpid() % 10000}", f"cpfb{os.getpid() % 10000}"
+    addr_a, addr_b = "10.211.7.1", "10.211.7.2"
+    setup = [["ip", "netns", "add", a], ["ip", "netns", "add", b],
+             ["ip", "link", "add", f"v{a}", "type", "veth", "peer", "name", f"v{b}"],
+             ["ip", "link", "set", f"v{a}", "netns", a], ["ip", "link", "set", f"v{b}", "netns", b],
+             ["ip", "-n", a, "addr", "add", f"{addr_a}/24", "dev", f"v{a}"],
+             ["ip", "-n", b, "addr", "add", f"{addr_b}/24", "dev", f"v{b}"],
+             ["ip", "-n", a, "link", "set", f"v{a}", "up"], ["ip", "-n", b, "link", "set", f"v{b}", "up"],
+             ["ip", "-n", a, "link", "set", "lo", "up"], ["ip", "-n", b, "link", "set", "lo", "up"]]
+    try:
+        for cmd in setup:
+            subprocess.run(cmd, check=True, capture_output=True)
+        endpoint, run_id = f"tcp/{addr_a}:7447", f"netns-{uuid.uuid4().hex[:6]}"
+        master = _popen(["ip", "netns", "exec", a] + _cli(build_dir, "run", SCENARIO, "--out", str(tmp_path),
+                        "--no-progress", "--no-plots", "--set", "run.stop_time=60", "--distributed",
+                        "--nodes", "3", "--listen", endpoint, "--run-id", run_id))
+        nodes = [_popen(["ip", "netns", "exec", b] + _cli(build_dir, "node", "--connect", endpoint,
+                        "--run-id", run_id, "--name", f"node{i + 1}", "--wait", "30")) for i in range(3)]
+        out, err = master.communicate(timeout=180)
+        assert master.returncode == 0, err
+        _no_stray(nodes)
+        summary = json.loads((tmp_path / "summary.json").read_text())
+        assert summary["status"] == "completed" and summary["steps"] == 600
+    finally:
+        subprocess.run(["ip", "netns", "del", a], capture_output=True)
+        subprocess.run(["ip", "netns", "del", b], capture_output=True)
