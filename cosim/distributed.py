@@ -19,6 +19,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import queue
 import struct
 import subprocess
 import sys
@@ -86,16 +87,23 @@ class DistributedOptions:
 
 
 class _NodeLink:
-    def __init__(self, session: zenoh.Session, run_id: str, name: str):
+    """Publishers to one node; its replies land in the master's event queue.
+
+    Callbacks (not polling) so that waiting costs no CPU: with 2 cores, four processes
+    that poll slow each other down.  They are undeclared in close(), always."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, name: str, events: queue.SimpleQueue):
         self.name = name
         self.cmd = session.declare_publisher(key(run_id, "node", name, "cmd"),
                                              congestion_control=zenoh.CongestionControl.BLOCK)
         self.setup = session.declare_publisher(key(run_id, "node", name, "setup"),
                                                congestion_control=zenoh.CongestionControl.BLOCK)
-        self.reply = session.declare_subscriber(key(run_id, "node", name, "reply"),
-                                                zenoh.handlers.FifoChannel(1024))
-        self.ready = session.declare_subscriber(key(run_id, "node", name, "ready"),
-                                                zenoh.handlers.FifoChannel(16))
+        self.reply = session.declare_subscriber(
+            key(run_id, "node", name, "reply"),
+            lambda sample: events.put(("reply", name, sample.payload.to_bytes())))
+        self.ready = session.declare_subscriber(
+            key(run_id, "node", name, "ready"),
+            lambda sample: events.put(("ready", name, sample.payload.to_bytes())))
 
     def close(self) -> None:
         for entity in (self.cmd, self.setup, self.reply, self.ready):
@@ -121,10 +129,16 @@ class DistributedMaster:
         self._stop_requested = False
         self._alive: set[str] = set()
         self._closing = False
+        self._events: queue.SimpleQueue = queue.SimpleQueue()
+        events = self._events
         self._liveliness = session.liveliness().declare_subscriber(
-            key(run_id, "alive", "*"), history=True, handler=zenoh.handlers.FifoChannel(1024))
+            key(run_id, "alive", "*"), history=True,
+            handler=lambda sample: events.put(("gone" if sample.kind == zenoh.SampleKind.DELETE else "alive",
+                                               str(sample.key_expr).rsplit("/", 1)[-1], b"")))
         self._token = session.liveliness().declare_token(key(run_id, "alive", "master"))
-        self._links = {n: _NodeLink(session, run_id, n) for n in self.placement}
+        self._links = {n: _NodeLink(session, run_id, n, events) for n in self.placement}
+        # With zero delay a node waits for the emulator within a step: pump often then.
+        self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
         self._parts = {n: split_system(system, set(i)) for n, i in self.placement.items()}
         self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
         global_columns = [f"{i}.{v}" for i, v in system.record]
@@ -134,29 +148,30 @@ class DistributedMaster:
     def request_stop(self) -> None:
         self._stop_requested = True
 
-    def _poll_liveliness(self) -> None:
-        while (sample := self._liveliness.try_recv()) is not None:
-            name = str(sample.key_expr).rsplit("/", 1)[-1]
-            if name == "master":
-                continue
-            if sample.kind == zenoh.SampleKind.DELETE:
-                self._alive.discard(name)
-                if name in self._links and not self._closing:
-                    raise NodeFailure(f"node '{name}' is gone (liveliness token dropped) at t = "
-                                      f"{self.steps_done * self.options.step:.6g} s (step {self.steps_done})")
-            else:
-                self._alive.add(name)
+    def _event(self, timeout: float):
+        """Next event (kind, node, payload), or None after `timeout` s; tracks liveliness."""
+        try:
+            kind, name, payload = self._events.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        if kind == "alive":
+            self._alive.add(name)
+        elif kind == "gone":
+            self._alive.discard(name)
+            if name in self._links and not self._closing:
+                raise NodeFailure(f"node '{name}' is gone (liveliness token dropped) at t = "
+                                  f"{self.steps_done * self.options.step:.6g} s (step {self.steps_done})")
+        return kind, name, payload
 
     def join(self) -> None:
         """Wait for every node, send each its share, wait until all are initialised."""
         deadline = time.monotonic() + self.options.join_timeout
         while not set(self._links) <= self._alive:
-            self._poll_liveliness()
             if time.monotonic() > deadline:
                 missing = sorted(set(self._links) - self._alive)
                 raise NodeFailure(f"node(s) {', '.join(missing)} did not join run '{self.run_id}' "
                                   f"within {self.options.join_timeout} s")
-            time.sleep(0.005)
+            self._event(0.05)
         blobs = {Path(p).name: base64.b64encode(Path(p).read_bytes()).decode() for p in self.fmu_files.values()}
         for name, link in self._links.items():
             part = self._parts[name]
@@ -170,18 +185,15 @@ class DistributedMaster:
             }).encode())
         ready: set[str] = set()
         while ready != set(self._links):
-            self.emulator.serve_handshake()
-            self._poll_liveliness()
-            for name, link in self._links.items():
-                while (sample := link.ready.try_recv()) is not None:
-                    text = sample.payload.to_bytes().decode()
-                    if text:
-                        raise NodeFailure(f"node '{name}' failed during set-up: {text}")
-                    ready.add(name)
+            self.emulator.serve_handshake()  # the nodes' ports say hello meanwhile
+            event = self._event(0.002)
+            if event is not None and event[0] == "ready":
+                if event[2]:
+                    raise NodeFailure(f"node '{event[1]}' failed during set-up: {event[2].decode()}")
+                ready.add(event[1])
             if time.monotonic() > deadline:
                 raise NodeFailure(f"node(s) {', '.join(sorted(set(self._links) - ready))} not ready "
                                   f"within {self.options.join_timeout} s")
-            time.sleep(0.0005)
 
     def run(self) -> int:
         h, width = self.options.step, len(self.recorder.columns)
@@ -194,34 +206,25 @@ class DistributedMaster:
             row[0] = k * h
             pending = set(self._links)
             deadline = time.monotonic() + self.options.step_timeout
-            polls = 0
             while pending:
                 self.emulator.pump()
-                got = False
-                for name in list(pending):
-                    sample = self._links[name].reply.try_recv()
-                    if sample is None:
-                        continue
-                    got = True
-                    data = sample.payload.to_bytes()
-                    step, status = REPLY_HEAD.unpack_from(data)
-                    if status != 0:
-                        raise NodeFailure(f"node '{name}' failed at t = {k * h:.6g} s: "
-                                          f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
-                    if step != k:
-                        raise NodeFailure(f"node '{name}' answered step {step} to step {k}")
-                    values = struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size)
-                    for j, v in zip(self._slots[name], values):
-                        row[j + 1] = v
-                    pending.discard(name)
-                if not got:
-                    self._poll_liveliness()
+                event = self._event(self._poll)
+                if event is None or event[0] != "reply":
                     if time.monotonic() > deadline:
                         raise NodeFailure(f"node(s) {', '.join(sorted(pending))} did not answer step {k} "
                                           f"(t = {k * h:.6g} s) within {self.options.step_timeout} s")
-                    polls += 1
-                    if polls > 200:
-                        time.sleep(0.00005)
+                    continue
+                _, name, data = event
+                step, status = REPLY_HEAD.unpack_from(data)
+                if status != 0:
+                    raise NodeFailure(f"node '{name}' failed at t = {k * h:.6g} s: "
+                                      f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
+                if step != k:
+                    raise NodeFailure(f"node '{name}' answered step {step} to step {k}")
+                values = struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size)
+                for j, v in zip(self._slots[name], values):
+                    row[j + 1] = v
+                pending.discard(name)
             self.last_exchanged = k
             self.recorder.append(row)
             self.steps_done = k if k == self.n_steps else k + 1
@@ -237,8 +240,7 @@ class DistributedMaster:
                 pass
         deadline = time.monotonic() + grace
         while self._alive & set(self._links) and time.monotonic() < deadline:
-            self._poll_liveliness()
-            time.sleep(0.005)
+            self._event(0.01)
         for link in self._links.values():
             link.close()
         for entity in (self._liveliness, self._token):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import json
+import queue
 import struct
 import sys
 import time
@@ -73,35 +74,41 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                 config.insert_json5(endpoint_key, json.dumps(list(values)))
     else:
         config = peer_config(listen=listen, connect=connect)
+    events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload) from Zenoh callbacks
     with zenoh.open(config) as session:
         base = key(run_id, "node", name)
-        setup_sub = session.declare_subscriber(base + "/setup", zenoh.handlers.FifoChannel(4))
-        cmd_sub = session.declare_subscriber(base + "/cmd", zenoh.handlers.FifoChannel(1 << 16))
+        # Callbacks into one queue: the node sleeps in queue.get until the master speaks or
+        # leaves (no polling: nodes share the cores with the master).  Undeclared in finally.
+        setup_sub = session.declare_subscriber(base + "/setup",
+                                               lambda s: events.put(("setup", s.payload.to_bytes())))
+        cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: events.put(("cmd", s.payload.to_bytes())))
         reply = session.declare_publisher(base + "/reply", congestion_control=zenoh.CongestionControl.BLOCK)
         ready = session.declare_publisher(base + "/ready", congestion_control=zenoh.CongestionControl.BLOCK)
         master_alive = session.liveliness().declare_subscriber(
-            key(run_id, "alive", "master"), history=True, handler=zenoh.handlers.FifoChannel(16))
+            key(run_id, "alive", "master"), history=True,
+            handler=lambda s: events.put(("gone", b"") if s.kind == zenoh.SampleKind.DELETE else ("alive", b"")))
         token = session.liveliness().declare_token(key(run_id, "alive", name))
         master = None
         ports: dict[str, Port] = {}
-        seen_master = False
 
-        def master_gone() -> bool:
-            nonlocal seen_master
-            while (s := master_alive.try_recv()) is not None:
-                if s.kind == zenoh.SampleKind.DELETE:
-                    return True
-                seen_master = True
-            return False
+        def next_event(kinds: tuple[str, ...], what: str):
+            while True:
+                try:
+                    kind, payload = events.get(timeout=wait)
+                except queue.Empty:
+                    say(f"no {what} from a master of run '{run_id}' within {wait} s: exiting")
+                    return None
+                if kind == "gone":
+                    say("the master is gone: exiting")
+                    return None
+                if kind in kinds:
+                    return payload
 
         try:
-            deadline = time.monotonic() + wait
-            while (sample := setup_sub.try_recv()) is None:
-                if master_gone() or time.monotonic() > deadline:
-                    say(f"no set-up from a master of run '{run_id}' within {wait} s: exiting")
-                    return 3
-                time.sleep(0.005)
-            spec = json.loads(sample.payload.to_bytes())
+            payload = next_event(("setup",), "set-up")
+            if payload is None:
+                return 3
+            spec = json.loads(payload)
             try:
                 fmus = {fname: fmu_cache_path(build_dir, fname, base64.b64decode(blob))
                         for fname, blob in spec["fmus"].items()}
@@ -119,20 +126,11 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                 say(f"set-up failed: {exc}")
                 return 1
             ready.put(b"")
-            last_command = time.monotonic()
             while True:
-                sample = cmd_sub.try_recv()
-                if sample is None:
-                    if master_gone():
-                        say("the master is gone: exiting")
-                        return 3
-                    if time.monotonic() - last_command > wait:
-                        say(f"no command from the master within {wait} s: exiting")
-                        return 3
-                    time.sleep(0.00002)
-                    continue
-                last_command = time.monotonic()
-                (k,) = CMD.unpack(sample.payload.to_bytes())
+                payload = next_event(("cmd",), "command")
+                if payload is None:
+                    return 3
+                (k,) = CMD.unpack(payload)
                 if k == STOP:
                     return 0
                 try:

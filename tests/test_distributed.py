@@ -48,10 +48,10 @@ def _no_stray(procs) -> None:
 
 
 def test_distributed_run_equals_the_in_process_run(cpf, tmp_path):
-    """Master + emulator in one process, three vehicle nodes in three more."""
-    local = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=300", out=tmp_path / "local")
-    dist = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=300", "--distributed",
-               "--spawn-local", "3", out=tmp_path / "dist")
+    """The whole 1200 s paper scenario: master + emulator in one process, three vehicle
+    nodes in three more; results.csv and network.csv equal the in-process run's byte for byte."""
+    local = cpf("run", SCENARIO, "--no-plots", out=tmp_path / "local")
+    dist = cpf("run", SCENARIO, "--no-plots", "--distributed", "--spawn-local", "3", out=tmp_path / "dist")
     assert local.returncode == 0 and dist.returncode == 0, dist.stderr
     assert (tmp_path / "dist" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
     assert (tmp_path / "dist" / "network.csv").read_bytes() == (tmp_path / "local" / "network.csv").read_bytes()
