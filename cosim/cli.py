@@ -36,12 +36,14 @@ def _cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("out") / scenario.stem
     distributed = None
     if args.distributed:
-        if bool(args.spawn_local) == bool(args.nodes):
-            print("cpf run: --distributed needs either --spawn-local N or --nodes N", file=sys.stderr)
+        spawn = args.spawn_local is not None
+        if args.deployment is None and (spawn == bool(args.nodes) or args.spawn_local == -1):
+            print("cpf run: --distributed needs --spawn-local N, --nodes N or --deployment FILE", file=sys.stderr)
             return 2
-        distributed = DistributedRun(nodes=args.spawn_local or args.nodes, spawn_local=bool(args.spawn_local),
+        distributed = DistributedRun(nodes=max(args.spawn_local or 0, args.nodes), spawn_local=spawn,
                                      listen=args.listen, step_timeout=args.step_timeout,
-                                     join_timeout=args.join_timeout, zenoh_config=args.zenoh_config)
+                                     join_timeout=args.join_timeout, zenoh_config=args.zenoh_config,
+                                     deployment=args.deployment)
     try:
         outcome = run_scenario(scenario, RunOptions(out, args.build_dir, tuple(args.set),
                                                     progress=not args.no_progress, plots=not args.no_plots,
@@ -125,7 +127,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
     r.add_argument("--run-id", help="key-space name of this run (default: scenario name + random)")
     r.add_argument("--distributed", action="store_true", help="host the FMUs in `cpf node` processes")
-    r.add_argument("--spawn-local", type=int, default=0, metavar="N", help="start N nodes on this machine")
+    r.add_argument("--spawn-local", type=int, nargs="?", const=-1, default=None, metavar="N",
+                   help="start the nodes on this machine (N of them, or those of --deployment)")
+    r.add_argument("--deployment", type=Path, help="TOML file: [nodes] node1 = [\"auv1\"], ... (default: round-robin)")
     r.add_argument("--nodes", type=int, default=0, metavar="N",
                    help="wait for N nodes named node1..nodeN started by hand (see `cpf node`)")
     r.add_argument("--listen", help="master endpoint for nodes, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:<free>)")

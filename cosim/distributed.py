@@ -56,6 +56,36 @@ def placement_round_robin(vehicles: Sequence[str], n_nodes: int) -> dict[str, li
     return {n: v for n, v in nodes.items() if v}
 
 
+def load_deployment(path: Path, vehicles: Sequence[str]) -> dict[str, list[str]]:
+    """A deployment file: `[nodes]` mapping each node name to the vehicles it hosts."""
+    import tomllib
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such deployment file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    unknown = sorted(set(raw) - {"nodes"})
+    if unknown or not isinstance(raw.get("nodes"), dict) or not raw["nodes"]:
+        raise ValueError(f"{path}: expected one table [nodes] of node = [vehicles]"
+                         + (f"; unknown key(s) {', '.join(unknown)}" if unknown else ""))
+    placed: dict[str, str] = {}
+    for node, hosted in raw["nodes"].items():
+        if not isinstance(hosted, list) or not all(isinstance(v, str) for v in hosted):
+            raise ValueError(f"{path}: nodes.{node}: expected a list of vehicle names")
+        for v in hosted:
+            if v not in vehicles:
+                raise ValueError(f"{path}: nodes.{node}: unknown vehicle {v!r} (the scenario has {', '.join(vehicles)})")
+            if v in placed:
+                raise ValueError(f"{path}: nodes.{node}: vehicle {v!r} is already on node {placed[v]!r}")
+            placed[v] = node
+    missing = [v for v in vehicles if v not in placed]
+    if missing:
+        raise ValueError(f"{path}: vehicle(s) {', '.join(missing)} are on no node")
+    return {node: list(hosted) for node, hosted in raw["nodes"].items() if hosted}
+
+
 def split_system(system: System, instances: set[str]) -> System:
     """The part of `system` hosted on one node; connections must not cross nodes."""
     for c in system.connections:

@@ -44,6 +44,7 @@ class DistributedRun:
     step_timeout: float = 10.0                # s a node may take for one step
     join_timeout: float = 60.0                # s to wait for every node
     zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
+    deployment: Path | None = None            # node -> vehicles file; default round-robin
 
 
 @dataclass(frozen=True)
@@ -115,12 +116,14 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     from network.emulator import Emulator
     from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
-    from .distributed import DistributedMaster, DistributedOptions, placement_round_robin, reap, spawn_nodes
+    from .distributed import (DistributedMaster, DistributedOptions, load_deployment, placement_round_robin,
+                              reap, spawn_nodes)
     from .scenario import coordination_instance
 
     dist = options.distributed
     endpoint = dist.listen or loopback_endpoint(free_tcp_port())
-    vehicles = placement_round_robin(list(scn.vehicles), dist.nodes)
+    vehicles = (load_deployment(dist.deployment, list(scn.vehicles)) if dist.deployment is not None
+                else placement_round_robin(list(scn.vehicles), dist.nodes))
     placement = {node: [i for v in vs for i in (v, coordination_instance(v))] for node, vs in vehicles.items()}
     procs = []
     if dist.zenoh_config is not None:
@@ -162,6 +165,9 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     coord_model = load_model(fmus["CpfCoordination"], extract_dir)
     scn = load_scenario(scenario_path, auv_model, options.overrides)
     system = build_system(scn, fmus["CpfAuv"], fmus["CpfCoordination"])
+    if options.distributed is not None and options.distributed.deployment is not None:
+        from .distributed import load_deployment
+        load_deployment(options.distributed.deployment, list(scn.vehicles))  # bad input: before the run
 
     out = Path(options.out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -169,3 +169,28 @@ def test_nodes_in_another_network_namespace(build_dir, tmp_path):
     finally:
         subprocess.run(["ip", "netns", "del", a], capture_output=True)
         subprocess.run(["ip", "netns", "del", b], capture_output=True)
+
+
+def test_deployment_file_places_vehicles(cpf, tmp_path):
+    deploy = tmp_path / "deploy.toml"
+    deploy.write_text('[nodes]\nnode1 = ["auv1", "auv3"]\nnode2 = ["auv2"]\n')
+    local = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=60", out=tmp_path / "local")
+    dist = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=60", "--distributed", "--spawn-local",
+               "--deployment", str(deploy), out=tmp_path / "dist")
+    assert local.returncode == 0 and dist.returncode == 0, dist.stderr
+    assert json.loads((tmp_path / "dist" / "run.json").read_text())["nodes"] == {"node1": ["auv1", "auv3"],
+                                                                                 "node2": ["auv2"]}
+    assert (tmp_path / "dist" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
+
+
+@pytest.mark.parametrize("text, words", [
+    ('[nodes]\nnode1 = ["auv1", "auv9"]\n', "unknown vehicle 'auv9'"),
+    ('[nodes]\nnode1 = ["auv1", "auv2"]\nnode2 = ["auv2", "auv3"]\n', "'auv2' is already on node 'node1'"),
+    ('[nodes]\nnode1 = ["auv1"]\n', "auv2, auv3 are on no node"),
+    ('[node]\nnode1 = ["auv1"]\n', "unknown key(s) node"),
+])
+def test_bad_deployment_is_rejected_before_the_run(cpf, tmp_path, text, words):
+    deploy = tmp_path / "deploy.toml"
+    deploy.write_text(text)
+    run = cpf("run", SCENARIO, "--distributed", "--spawn-local", "--deployment", str(deploy), out=tmp_path / "o")
+    assert run.returncode == 2 and str(deploy) in run.stderr and words in run.stderr
