@@ -280,12 +280,15 @@ class DistributedMaster:
                 pass
 
 
-def spawn_nodes(names: Sequence[str], endpoint: str, run_id: str, build_dir: Path) -> list[subprocess.Popen]:
+def spawn_nodes(names: Sequence[str], endpoint: str, run_id: str, build_dir: Path,
+                zenoh_config: Path | None = None) -> list[subprocess.Popen]:
     """Start `cpf node` processes on this machine (their output goes to our stderr)."""
     procs = []
     for name in names:
         cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "node",
                "--connect", endpoint, "--run-id", run_id, "--name", name]
+        if zenoh_config is not None:
+            cmd += ["--zenoh-config", str(zenoh_config)]
         procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
     return procs
 

@@ -142,7 +142,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         try:
             if dist.spawn_local:
-                procs = spawn_nodes(list(placement), endpoint, run_id, options.build_dir)
+                procs = spawn_nodes(list(placement), endpoint, run_id, options.build_dir, dist.zenoh_config)
             with _stop_on_sigint(dmaster):
                 dmaster.join()
                 try:

@@ -194,3 +194,17 @@ def test_bad_deployment_is_rejected_before_the_run(cpf, tmp_path, text, words):
     deploy.write_text(text)
     run = cpf("run", SCENARIO, "--distributed", "--spawn-local", "--deployment", str(deploy), out=tmp_path / "o")
     assert run.returncode == 2 and str(deploy) in run.stderr and words in run.stderr
+
+
+def test_zenoh_config_file_is_passed_through(cpf, tmp_path):
+    """A user's Zenoh configuration (TLS, authentication, ACL live there) reaches master and nodes."""
+    good = tmp_path / "zenoh.json5"
+    good.write_text('{ mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }')
+    ok = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=20", "--distributed", "--spawn-local", "2",
+             "--zenoh-config", str(good), out=tmp_path / "ok")
+    assert ok.returncode == 0, ok.stderr
+    bad = tmp_path / "bad.json5"
+    bad.write_text('{ mode: "teleport" }')
+    failed = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=20", "--distributed", "--spawn-local", "2",
+                 "--zenoh-config", str(bad), out=tmp_path / "bad")
+    assert failed.returncode == 1 and "teleport" in failed.stderr
