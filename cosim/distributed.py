@@ -102,7 +102,7 @@ def split_system(system: System, instances: set[str]) -> System:
 def system_to_json(system: System) -> dict:
     return {"instances": [{"name": s.name, "fmu": Path(s.fmu).name, "start": dict(s.start),
                            "feedthrough": s.feedthrough} for s in system.instances],
-            "connections": [[c.src, c.src_var, c.dst, c.dst_var] for c in system.connections],
+            "connections": [[c.src, c.src_var, c.dst, c.dst_var, c.scale, c.offset] for c in system.connections],
             "publications": [[p.node, p.instance, p.variable] for p in system.publications],
             "subscriptions": [[s.node, s.instance, [list(t) for t in s.slots]] for s in system.subscriptions],
             "record": [list(r) for r in system.record]}

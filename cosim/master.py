@@ -88,7 +88,9 @@ class Master:
             if not conns and not slots:
                 continue
             setter = inst[name].real_setter([c.dst_var for c in conns] + [v for _, v, _ in slots])
-            self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter)
+            affine = [(c.scale, c.offset) for c in conns]
+            self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter,
+                                  None if all(a == (1.0, 0.0) for a in affine) else affine)
         self._ft_reads = {name: r for r in self._reads for name in [r[0]] if name in ft}
         # Feed-through outputs are read after their inputs are set, not before.
         self._reads = [r for r in self._reads if r[0] not in ft]
@@ -110,9 +112,13 @@ class Master:
             cache[(name, var)] = values[i]
 
     def _set_inputs(self, name: str) -> None:
-        sources, setter = self._inputs[name]
+        sources, setter, affine = self._inputs[name]
         cache = self._cache
-        setter([cache[s] for s in sources] + self._received[name])
+        if affine is None:
+            values = [cache[s] for s in sources]
+        else:
+            values = [a * cache[s] + b for s, (a, b) in zip(sources, affine)]
+        setter(values + self._received[name])
 
     def step_once(self, k: int) -> None:
         h, trace, cache = self.options.step, self.options.trace, self._cache

@@ -21,10 +21,13 @@ class InstanceSpec:
 
 @dataclass(frozen=True)
 class Connection:
+    """dst.dst_var = scale * src.src_var + offset (units, signs and frames of other FMUs)."""
     src: str
     src_var: str
     dst: str
     dst_var: str
+    scale: float = 1.0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
