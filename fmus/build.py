@@ -30,6 +30,8 @@ class FmuSource:
 FMU_SOURCES: tuple[FmuSource, ...] = (
     FmuSource("CpfAuv", HERE / "cpf_auv.py"),
     FmuSource("CpfCoordination", HERE / "cpf_coordination.py"),
+    FmuSource("CpfVehicle", HERE / "cpf_vehicle.py"),              # dynamics only (vehicle contract)
+    FmuSource("CpfPathFollower", HERE / "cpf_path_follower.py"),   # PF controller for a contract vehicle
 )
 
 

@@ -1,0 +1,68 @@
+"""Our AUV's dynamics only, (7.1)-(7.2), as an FMI 2.0 co-simulation FMU (pythonfmu).
+
+It satisfies the vehicle interface contract (docs/vehicle-contract.md) as it is:
+inputs force_x, torque_x, torque_y, torque_z (the paper's u1 and u2, body frame FRD);
+outputs x, y, z (NED), roll, pitch, yaw (ZYX, body -> NED), u, v, w, p, q, r (body).
+Parameters: the vehicle's (the same names as CpfAuv's), init_x .. init_r, internal_step.
+
+The forces are held over each communication step (zero-order hold) and the state is
+integrated with fixed RK4 sub-steps no longer than internal_step, landing exactly on the
+communication point; the quaternion is renormalised after every sub-step, as in CpfAuv.
+No output depends on the inputs at the same instant (no direct feed-through).
+"""
+from __future__ import annotations
+
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+
+try:
+    import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
+    from cpf_physics import split
+except ImportError:  # in the source tree
+    from fmus import physics
+    from fmus.physics import split
+from cpf_fmu_support import FastRealGetters, guarded, real_output, real_parameter, register_parameters
+
+from_params = physics.params
+
+
+class CpfVehicle(FastRealGetters, Fmi2Slave):
+    author = "cpf-cosim"
+    description = ("Underactuated AUV dynamics only (Ghabcheloo et al. 2009, eqs 7.1-7.2), "
+                   "REMUS-100-class parameters; satisfies the cpf-cosim vehicle interface contract")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._vehicle_names = register_parameters(self, from_params.VEHICLE_PARAMS)
+        for name, default, doc in split.VEHICLE_INITIAL_PARAMS:
+            real_parameter(self, name, default, doc)
+        real_parameter(self, "internal_step", split.DEFAULT_INTERNAL_STEP, "largest RK4 sub-step inside do_step [s]")
+        self._setup_names = [*self._vehicle_names, *(n for n, _, _ in split.VEHICLE_INITIAL_PARAMS), "internal_step"]
+        self._forces = [0.0] * len(split.CONTRACT_INPUTS)
+        for i, (name, doc) in enumerate(split.CONTRACT_INPUTS):
+            self.register_variable(Real(name, causality=Fmi2Causality.input,
+                                        variability=Fmi2Variability.continuous, description=doc, start=0.0,
+                                        getter=lambda i=i: self._forces[i],
+                                        setter=lambda value, i=i: self._forces.__setitem__(i, value)))
+        self._out = [0.0] * len(split.CONTRACT_OUTPUTS)
+        for i, (name, doc) in enumerate(split.CONTRACT_OUTPUTS):
+            real_output(self, name, doc, getter=lambda i=i: self._out[i])
+        self._x = None
+
+    @guarded
+    def exit_initialization_mode(self):
+        self._x, self._vp, self._internal_step = split.vehicle_setup({n: getattr(self, n) for n in self._setup_names})
+        self._out = split.contract_outputs(self._x)
+
+    @guarded
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        x = split.vehicle_advance(self._x, self._forces, step_size, self._internal_step, self._vp)
+        if not math.isfinite(x.sum()):
+            self.log(f"state is not finite at t = {current_time + step_size:.6g} s with forces "
+                     f"{self._forces}: {x.tolist()}", Fmi2Status.error)
+            return False
+        self._x = x
+        self._out = split.contract_outputs(x)
+        return True

@@ -1,0 +1,164 @@
+"""The AUV split in two along the vehicle interface contract (docs/vehicle-contract.md).
+
+Pure helpers for the dynamics-only vehicle FMU (CpfVehicle) and the path-following
+controller FMU (CpfPathFollower).  They reuse the composite AUV's functions unchanged
+(vehicle_rhs, pf_control, euler_to_quat, ...); the only new physics is how the two halves
+meet at the communication points:
+
+- the vehicle integrates (7.1)-(7.2) with its forces held over [t_k, t_k + h]
+  (zero-order hold), RK4 sub-steps and the quaternion renormalised as in closed_loop_step;
+- the controller evaluates pf_control once per communication step, on the vehicle state
+  at t_k, and integrates only the virtual target (gamma, and eta for Type I) over the step,
+  with that vehicle state held.
+
+The composite CpfAuv instead evaluates the controller inside every RK4 stage.  Sampling the
+controller is what separates the two: O(h) in the trajectories, and unstable once h passes
+about 2 J_xx / k_z (the roll loop, z2' ~ -(k_z / J_xx) z2 = -40 1/s z2 with the defaults).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from ._jit import jit
+from .closed_loop import PF_TYPE_I, PF_TYPE_II, sub_steps
+from .params import CKETA, VEHICLE_PARAMS, vehicle_array
+from .pf_controller import pf_control
+from .vehicle import N_STATE, euler_to_quat, quat_to_rot, rot_to_euler, vehicle_rhs
+
+# The contract's variables, in order (name, doc [unit]); docs/vehicle-contract.md.
+CONTRACT_INPUTS = (
+    ("force_x", "surge force along body x (the paper's u1) [N]"),
+    ("torque_x", "moment about body x, roll (u2) [N m]"),
+    ("torque_y", "moment about body y, pitch [N m]"),
+    ("torque_z", "moment about body z, yaw [N m]"),
+)
+CONTRACT_OUTPUTS = (
+    ("x", "north position of the centre of mass (NED) [m]"),
+    ("y", "east position (NED) [m]"), ("z", "down position (NED) [m]"),
+    ("roll", "roll angle, ZYX Euler angles body -> NED [rad]"),
+    ("pitch", "pitch angle (ZYX) [rad]"), ("yaw", "yaw angle (ZYX) [rad]"),
+    ("u", "surge velocity, relative to {I} in {B} [m/s]"), ("v", "sway velocity [m/s]"),
+    ("w", "heave velocity [m/s]"), ("p", "roll rate, relative to {I} in {B} [rad/s]"),
+    ("q", "pitch rate [rad/s]"), ("r", "yaw rate [rad/s]"),
+)
+CONTRACT_INPUT_NAMES = tuple(n for n, _ in CONTRACT_INPUTS)
+CONTRACT_OUTPUT_NAMES = tuple(n for n, _ in CONTRACT_OUTPUTS)
+
+# Initial state of the vehicle (the composite AUV's names and defaults).
+VEHICLE_INITIAL_PARAMS = (
+    ("init_x", 0.0, "initial north position [m]"), ("init_y", 0.0, "initial east position [m]"),
+    ("init_z", 0.0, "initial down position [m]"),
+    ("init_roll", 0.0, "initial roll [rad]"), ("init_pitch", 0.0, "initial pitch [rad]"),
+    ("init_yaw", 0.0, "initial yaw [rad]"),
+    ("init_u", 0.0, "initial surge velocity [m/s]"), ("init_v", 0.0, "initial sway velocity [m/s]"),
+    ("init_w", 0.0, "initial heave velocity [m/s]"), ("init_p", 0.0, "initial roll rate [rad/s]"),
+    ("init_q", 0.0, "initial pitch rate [rad/s]"), ("init_r", 0.0, "initial yaw rate [rad/s]"),
+)
+DEFAULT_INTERNAL_STEP = 0.05  # s, as the composite AUV
+
+
+def _positive_step(value: object) -> float:
+    step = float(value)
+    if not step > 0.0:
+        raise ValueError(f"internal_step: expected a positive step in s, got {value}")
+    return step
+
+
+def _check_known(values: Mapping[str, object], known: set[str], what: str) -> None:
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise KeyError(f"unknown {what} parameter(s) {unknown}")
+
+
+# -- the vehicle ---------------------------------------------------------------------------
+
+def vehicle_setup(values: Mapping[str, object]) -> tuple[np.ndarray, np.ndarray, float]:
+    """(x0 (13), vehicle array, internal_step) from the vehicle FMU's named parameters."""
+    known = {s.name for s in VEHICLE_PARAMS} | {n for n, _, _ in VEHICLE_INITIAL_PARAMS} | {"internal_step"}
+    _check_known(values, known, "vehicle")
+    v = {**{n: d for n, d, _ in VEHICLE_INITIAL_PARAMS}, "internal_step": DEFAULT_INTERNAL_STEP, **values}
+    vp = vehicle_array({s.name: v[s.name] for s in VEHICLE_PARAMS if s.name in v})
+    x0 = state_from_contract([float(v[n]) for n, _, _ in VEHICLE_INITIAL_PARAMS])
+    return x0, vp, _positive_step(v["internal_step"])
+
+
+@jit
+def vehicle_step(x, u1, u2, dt, n_sub, vp):
+    """n_sub RK4 sub-steps of (7.1)-(7.2) with the forces (u1, u2) held; quaternion renormalised
+    after each sub-step exactly as closed_loop_step does."""
+    x = x.copy()
+    for _ in range(n_sub):
+        k1 = vehicle_rhs(x, u1, u2, vp)
+        k2 = vehicle_rhs(x + 0.5 * dt * k1, u1, u2, vp)
+        k3 = vehicle_rhs(x + 0.5 * dt * k2, u1, u2, vp)
+        k4 = vehicle_rhs(x + dt * k3, u1, u2, vp)
+        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        qn = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
+        x[3:7] = x[3:7] / qn
+    return x
+
+
+def vehicle_advance(x: np.ndarray, forces, step_size: float, internal_step: float, vp: np.ndarray) -> np.ndarray:
+    """One communication step of the vehicle: forces = (force_x, torque_x, torque_y, torque_z)."""
+    n, dt = sub_steps(step_size, internal_step)
+    u2 = np.array([float(forces[1]), float(forces[2]), float(forces[3])])
+    return vehicle_step(x, float(forces[0]), u2, dt, n, vp)
+
+
+def contract_outputs(x: np.ndarray) -> list[float]:
+    """The contract's 12 outputs (CONTRACT_OUTPUTS order) of the vehicle state x (13)."""
+    roll, pitch, yaw = rot_to_euler(quat_to_rot(x[3:7]))
+    return [float(x[0]), float(x[1]), float(x[2]), float(roll), float(pitch), float(yaw),
+            float(x[7]), float(x[8]), float(x[9]), float(x[10]), float(x[11]), float(x[12])]
+
+
+def state_from_contract(values) -> np.ndarray:
+    """Vehicle state x (13, quaternion attitude) from the contract's 12 values."""
+    x = np.empty(N_STATE)
+    x[0:3] = (values[0], values[1], values[2])
+    x[3:7] = euler_to_quat(float(values[3]), float(values[4]), float(values[5]))
+    x[7:13] = (values[6], values[7], values[8], values[9], values[10], values[11])
+    return x
+
+
+# -- the path-following controller ---------------------------------------------------------
+
+def controller_forces(x: np.ndarray, gamma: float, vp_model: np.ndarray, pp: np.ndarray,
+                      cp: np.ndarray) -> tuple[list[float], float, list[float]]:
+    """pf_control at (x, gamma): ([force_x, torque_x, torque_y, torque_z], alpha3, e (3))."""
+    u1, u2, alpha3, e = pf_control(x, gamma, vp_model, pp, cp)
+    return ([float(u1), float(u2[0]), float(u2[1]), float(u2[2])], float(alpha3),
+            [float(e[0]), float(e[1]), float(e[2])])
+
+
+def target_rhs(gamma: float, eta: float, x: np.ndarray, v_r: float, pf_type: int,
+               vp_model: np.ndarray, pp: np.ndarray, cp: np.ndarray) -> tuple[float, float]:
+    """(gamma', eta') of the virtual target, vehicle state x held (as in closed_loop_rhs)."""
+    if pf_type == PF_TYPE_I:
+        _, _, alpha3, _ = pf_control(x, gamma, vp_model, pp, cp)
+        return v_r + eta, -alpha3 - cp[CKETA] * eta
+    return v_r, 0.0
+
+
+def target_advance(gamma: float, eta: float, x: np.ndarray, v_r: float, step_size: float,
+                   internal_step: float, pf_type: int, vp_model: np.ndarray, pp: np.ndarray,
+                   cp: np.ndarray) -> tuple[float, float]:
+    """(gamma, eta) over one communication step with the vehicle state x held: RK4 sub-steps
+    no longer than internal_step (Type II: gamma + v_r h exactly, eta stays 0)."""
+    if pf_type == PF_TYPE_II:
+        return gamma + v_r * step_size, 0.0
+    if pf_type != PF_TYPE_I:
+        raise ValueError(f"pf_type: expected 1 (Type I) or 2 (Type II), got {pf_type}")
+    n, dt = sub_steps(step_size, internal_step)
+    f = lambda g, e: target_rhs(g, e, x, v_r, pf_type, vp_model, pp, cp)  # noqa: E731
+    for _ in range(n):
+        k1 = f(gamma, eta)
+        k2 = f(gamma + 0.5 * dt * k1[0], eta + 0.5 * dt * k1[1])
+        k3 = f(gamma + 0.5 * dt * k2[0], eta + 0.5 * dt * k2[1])
+        k4 = f(gamma + dt * k3[0], eta + dt * k3[1])
+        gamma += dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        eta += dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    return gamma, eta
