@@ -101,7 +101,9 @@ def split_system(system: System, instances: set[str]) -> System:
 
 def system_to_json(system: System) -> dict:
     return {"instances": [{"name": s.name, "fmu": Path(s.fmu).name, "start": dict(s.start),
-                           "feedthrough": s.feedthrough} for s in system.instances],
+                           "feedthrough": s.feedthrough,
+                           "feedthrough_outputs": None if s.feedthrough_outputs is None else sorted(s.feedthrough_outputs)}
+                          for s in system.instances],
             "connections": [[c.src, c.src_var, c.dst, c.dst_var, c.scale, c.offset] for c in system.connections],
             "publications": [[p.node, p.instance, p.variable] for p in system.publications],
             "subscriptions": [[s.node, s.instance, [list(t) for t in s.slots]] for s in system.subscriptions],

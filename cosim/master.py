@@ -92,8 +92,10 @@ class Master:
             self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter,
                                   None if all(a == (1.0, 0.0) for a in affine) else affine)
         self._ft_reads = {name: r for r in self._reads for name in [r[0]] if name in ft}
-        # Feed-through outputs are read after their inputs are set, not before.
-        self._reads = [r for r in self._reads if r[0] not in ft]
+        # Instances whose every output passes inputs through are read only after their inputs
+        # are set; those with state outputs too (gamma of a path follower) also at the start.
+        all_through = {s.name for s in sys_.instances if s.feedthrough and s.feedthrough_outputs is None}
+        self._reads = [r for r in self._reads if r[0] not in all_through]
         self._jacobi = [n for n in inst if n not in ft and n in self._inputs]
         self._subs = []
         self._received: dict[str, list[float]] = {name: [] for name in inst}

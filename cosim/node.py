@@ -54,7 +54,9 @@ class _LastRow:
 
 def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
     return System(
-        tuple(InstanceSpec(i["name"], fmus[i["fmu"]], i["start"], i["feedthrough"]) for i in spec["instances"]),
+        tuple(InstanceSpec(i["name"], fmus[i["fmu"]], i["start"], i["feedthrough"],
+                           None if i.get("feedthrough_outputs") is None else frozenset(i["feedthrough_outputs"]))
+              for i in spec["instances"]),
         tuple(Connection(*c) for c in spec["connections"]),
         tuple(Publication(*p) for p in spec["publications"]),
         tuple(Subscription(s[0], s[1], tuple(tuple(t) for t in s[2])) for s in spec["subscriptions"]),

@@ -19,11 +19,13 @@ from .scenario import Scenario, coordination_instance
 
 
 class _Inbox:
-    """Per directed link: messages in flight, and the newest delivered (as network.Port)."""
+    """Per directed link: messages in flight, and the newest delivered (as network.Port):
+    the newest by send step among those due, present while younger than the freshness window."""
 
-    def __init__(self) -> None:
+    def __init__(self, freshness_steps: int) -> None:
         self.pending: list[tuple[int, int, float]] = []   # (deliver_step, send_step, value)
         self.newest: tuple[int, int, float] | None = None  # (send_step, deliver_step, value)
+        self.fresh = freshness_steps
 
     def present(self, k: int) -> tuple[bool, float]:
         due = [m for m in self.pending if m[0] <= k]
@@ -32,19 +34,22 @@ class _Inbox:
             deliver, send, value = max(due, key=lambda m: m[1])
             if self.newest is None or send > self.newest[0]:
                 self.newest = (send, deliver, value)
-        fresh = self.newest is not None and k - self.newest[1] < 1
+        fresh = self.newest is not None and k - self.newest[1] < self.fresh
         return fresh, self.newest[2] if fresh else 0.0
 
 
 def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
     """Run the scenario monolithically, write results_csv; returns the recorded rows."""
+    if scn.split:
+        raise ValueError(f"the monolithic reference runs composite AUVs only; {', '.join(scn.split)} "
+                         "have their own vehicle FMU")
     names = list(scn.vehicles)
     setups = {n: cl.auv_setup(scn.vehicles[n]) for n in names}
     ys = {n: s.y0.copy() for n, s in setups.items()}
     applied = {n: scn.v_L for n in names}  # the AUV's v_r input before the first step
     outs = {n: cl.outputs(ys[n], applied[n], setups[n]) for n in names}
     sources = {n: scn.plan.in_sources(n) for n in names}
-    inbox = {(src, dst): _Inbox() for dst in names for src in sources[dst]}
+    inbox = {(src, dst): _Inbox(scn.plan.freshness_steps) for dst in names for src in sources[dst]}
     law = LAWS[scn.law]
     picks = [cl.OUTPUT_NAMES.index(var) for var in scn.record]
     i_gamma = cl.OUTPUT_NAMES.index("gamma")
@@ -55,6 +60,8 @@ def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
         for k in range(n_steps + 1):
             gammas = {n: outs[n][i_gamma] for n in names}
             for src in names:
+                if not scn.plan.sends(src, k):  # not a step of src's send schedule
+                    continue
                 for link in scn.plan.out_links(src):
                     deliver = scn.plan.decide(src, link.dst, k)
                     if deliver is not None:

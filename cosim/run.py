@@ -27,7 +27,7 @@ from network.emulator import InProcessNetwork
 from .fmu import load_model
 from .master import Master, MasterOptions
 from .recorder import NetworkLog, ResultsRecorder
-from .scenario import build_system, load_scenario
+from .scenario import Catalog, build_system, load_scenario
 from .summary import summarize
 
 
@@ -135,7 +135,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
                                     DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout),
-                                    {name: path for name, path in fmus.items()})
+                                    {Path(spec.fmu).name: Path(spec.fmu) for spec in system.instances})
         driver.current = dmaster
         _write_meta(meta, out, run_id, endpoint)
         meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
@@ -158,13 +158,51 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
             reap(procs)
 
 
+def _initial_position(sv, extract_dir: Path) -> dict[str, float]:
+    """NED position of a split vehicle at t = 0, read from its own FMU through the mapping
+    (the path follower starts gamma at the closest path point)."""
+    from .fmu import FmuInstance
+    inst = FmuInstance(load_model(sv.fmu, extract_dir), "initial-position-probe")
+    try:
+        inst.set_start(sv.parameters)
+        inst.initialize(0.0, 1.0)
+        names = [sv.mapping[c].variable for c in ("x", "y", "z")]
+        values = list(inst.real_getter(names)())
+    finally:
+        inst.close()
+    return {f"init_{c}": sv.mapping[c].scale * v + sv.mapping[c].offset for c, v in zip(("x", "y", "z"), values)}
+
+
+def load_run(scenario_path: Path, build_dir: Path, overrides=()):
+    """Build what is missing, load the FMUs' descriptions, the scenario and its System."""
+    fmus = build_all(build_dir)
+    extract_dir = Path(build_dir) / "extracted"
+    models = {name: load_model(path, extract_dir) for name, path in fmus.items()}
+    def load_vehicle(path: Path):
+        # "example:CVehicleCS" / "example:CVehicleME": the C vehicle of fmus/external, built here.
+        name = Path(path).name
+        if name.startswith("example:"):
+            from fmus.external.build_c import build_c_vehicle
+            kinds = {"CVehicleCS": "cs", "CVehicleME": "me"}
+            if name[8:] not in kinds:
+                raise ValueError(f"{name}: unknown example FMU (have {', '.join('example:' + k for k in kinds)})")
+            path = build_c_vehicle(Path(build_dir) / "external", kinds[name[8:]])
+        return load_model(path, extract_dir)
+
+    catalog = Catalog(auv=models["CpfAuv"], path_follower=models["CpfPathFollower"], vehicle=models["CpfVehicle"],
+                      load=load_vehicle)
+    scn = load_scenario(scenario_path, catalog, overrides)
+    for name, sv in scn.split.items():
+        given = scn.vehicles[name]
+        if given.get("init_gamma_closest", True) and not all(f"init_{c}" in given for c in "xyz"):
+            scn.vehicles[name].update({**_initial_position(sv, extract_dir), **given})
+    system = build_system(scn, fmus["CpfAuv"], fmus["CpfCoordination"], fmus["CpfPathFollower"])
+    return fmus, models, scn, system
+
+
 def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
-    fmus = build_all(options.build_dir)
+    fmus, models_by_name, scn, system = load_run(scenario_path, options.build_dir, options.overrides)
     extract_dir = Path(options.build_dir) / "extracted"
-    auv_model = load_model(fmus["CpfAuv"], extract_dir)
-    coord_model = load_model(fmus["CpfCoordination"], extract_dir)
-    scn = load_scenario(scenario_path, auv_model, options.overrides)
-    system = build_system(scn, fmus["CpfAuv"], fmus["CpfCoordination"])
     if options.distributed is not None and options.distributed.deployment is not None:
         from .distributed import load_deployment
         load_deployment(options.distributed.deployment, list(scn.vehicles))  # bad input: before the run
@@ -183,7 +221,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     recorder = ResultsRecorder(out / "results.csv", columns, n_rows)
     netlog = NetworkLog(out / "network.csv", scn.step)
     run_id = options.run_id or f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
-    models = {fmus["CpfAuv"]: auv_model, fmus["CpfCoordination"]: coord_model}
+    models = {fmus[name]: model for name, model in models_by_name.items()}
     master = Master(system, master_options, None, recorder, models)
     driver = _Driver(master)
     status, error, started = "completed", None, time.perf_counter()

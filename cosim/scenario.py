@@ -48,8 +48,30 @@ class Scenario:
     tau: float
     network: Mapping[str, Any]
     plan: NetworkPlan
-    vehicles: Mapping[str, Mapping[str, Any]]   # name -> AUV FMU start values (defaults merged)
+    vehicles: Mapping[str, Mapping[str, Any]]   # name -> AUV (or path follower) start values
     raw: Mapping[str, Any]
+    split: Mapping[str, "SplitVehicle"] = None  # vehicles with their own dynamics FMU
+
+    def __post_init__(self) -> None:
+        if self.split is None:
+            object.__setattr__(self, "split", {})
+
+
+@dataclass(frozen=True)
+class SplitVehicle:
+    """A vehicle whose dynamics are a separate FMU, driven by the CpfPathFollower FMU."""
+    fmu: Path                              # the vehicle FMU (ours: CpfVehicle, or a user's)
+    parameters: Mapping[str, Any]          # its start values
+    mapping: Mapping[str, Any]             # contract name -> cosim.mapping.Mapped
+
+
+@dataclass(frozen=True)
+class Catalog:
+    """The FMUs a scenario may use: ours by name, users' by path."""
+    auv: ModelInfo
+    path_follower: ModelInfo | None = None
+    vehicle: ModelInfo | None = None
+    load: Any = None                       # Path -> ModelInfo, for a user's vehicle FMU
 
 
 def _err(source: Path, key: str, what: str) -> ScenarioError:
@@ -99,7 +121,10 @@ def apply_overrides(raw: dict, overrides: Sequence[str], source: Path) -> dict:
     return raw
 
 
-def load_scenario(path: Path, auv_model: ModelInfo, overrides: Sequence[str] = ()) -> Scenario:
+def load_scenario(path: Path, catalog: "Catalog | ModelInfo", overrides: Sequence[str] = ()) -> Scenario:
+    if isinstance(catalog, ModelInfo):
+        catalog = Catalog(auv=catalog)
+    auv_model = catalog.auv
     source = Path(path)
     if not source.is_file():
         raise ScenarioError(f"{source}: no such scenario file")
@@ -160,41 +185,111 @@ def load_scenario(path: Path, auv_model: ModelInfo, overrides: Sequence[str] = (
     tau = _number(source, coord, "tau", "coordination",
                   default=float(network.get("delay", 0.0)) if isinstance(network.get("delay", 0.0), (int, float)) else 0.0)
 
-    params = {n: v for n, v in auv_model.variables.items() if v.causality == "parameter"}
     defaults = raw.get("vehicle_defaults", {})
+    if not isinstance(defaults, dict):
+        raise _err(source, "vehicle_defaults", "expected a table of AUV FMU parameters")
     vehicles: dict[str, dict[str, Any]] = {}
-    for where, table in [("vehicle_defaults", defaults)] + [(f"vehicles.{n}", vehicles_raw[n]) for n in names]:
-        if not isinstance(table, dict):
-            raise _err(source, where, "expected a table of AUV FMU parameters")
-        for key, value in table.items():
-            if key not in params:
-                near = difflib.get_close_matches(key, params, n=3)
-                raise _err(source, f"{where}.{key}", f"not a parameter of {auv_model.path.name}"
-                           + (f"; did you mean {', '.join(near)}?" if near else ""))
-            expected = params[key].type
-            ok = {"Real": isinstance(value, (int, float)) and not isinstance(value, bool),
-                  "Integer": isinstance(value, int) and not isinstance(value, bool),
-                  "Boolean": isinstance(value, bool)}.get(expected, True)
-            if not ok:
-                raise _err(source, f"{where}.{key}", f"expected {expected}, got {type(value).__name__} {value!r}")
+    split: dict[str, SplitVehicle] = {}
     for n in names:
-        merged = {"v_L": v_L, **defaults, **vehicles_raw[n]}
-        vehicles[n] = merged
+        table = vehicles_raw[n]
+        if not isinstance(table, dict):
+            raise _err(source, f"vehicles.{n}", "expected a table of AUV FMU parameters")
+        if "vehicle" in table:
+            model = catalog.path_follower
+            if model is None:
+                raise _err(source, f"vehicles.{n}.vehicle", "split vehicles need the CpfPathFollower FMU")
+            own = {k: v for k, v in table.items() if k not in SPLIT_KEYS}
+            split[n] = _split_vehicle(source, n, table, catalog, defaults)
+            # Defaults that only the composite AUV knows (its initial attitude, ...) stay there.
+            applicable = {k: v for k, v in defaults.items() if k in model.variables}
+            _check_params(source, f"vehicles.{n}", own, model)
+            init = {k: v for k, v in split[n].parameters.items() if k in ("init_x", "init_y", "init_z")}
+            vehicles[n] = {"v_L": v_L, **applicable, **init, **own}
+        else:
+            _check_params(source, "vehicle_defaults", defaults, auv_model)
+            _check_params(source, f"vehicles.{n}", table, auv_model)
+            vehicles[n] = {"v_L": v_L, **defaults, **table}
     return Scenario(source, name, stop_time, step, transient, tuple(record), law, k, v_L, tau,
-                    network, plan, vehicles, raw)
+                    network, plan, vehicles, raw, split)
+
+
+SPLIT_KEYS = ("vehicle", "vehicle_parameters", "mapping")
+
+
+def _check_params(source: Path, where: str, table: Mapping, model: ModelInfo) -> None:
+    params = {n: v for n, v in model.variables.items() if v.causality == "parameter"}
+    for key, value in table.items():
+        if key not in params:
+            near = difflib.get_close_matches(key, params, n=3)
+            raise _err(source, f"{where}.{key}", f"not a parameter of {model.path.name}"
+                       + (f"; did you mean {', '.join(near)}?" if near else ""))
+        expected = params[key].type
+        ok = {"Real": isinstance(value, (int, float)) and not isinstance(value, bool),
+              "Integer": isinstance(value, int) and not isinstance(value, bool),
+              "Boolean": isinstance(value, bool)}.get(expected, True)
+        if not ok:
+            raise _err(source, f"{where}.{key}", f"expected {expected}, got {type(value).__name__} {value!r}")
+
+
+def _split_vehicle(source: Path, name: str, table: Mapping, catalog: "Catalog", defaults: Mapping) -> "SplitVehicle":
+    from .mapping import CONTRACT_INPUTS, MappingError, parse_mapping
+    where = f"vehicles.{name}"
+    fmu = table["vehicle"]
+    if not isinstance(fmu, str):
+        raise _err(source, f"{where}.vehicle", 'expected "CpfVehicle" or the path of a vehicle FMU')
+    params = table.get("vehicle_parameters", {})
+    if not isinstance(params, dict):
+        raise _err(source, f"{where}.vehicle_parameters", "expected a table of the vehicle FMU's parameters")
+    if fmu == "CpfVehicle":
+        model = catalog.vehicle
+        if "mapping" in table:
+            raise _err(source, f"{where}.mapping", "CpfVehicle satisfies the contract as it is: no mapping")
+        # Our own dynamics take the vehicle's composite-AUV parameters from the defaults too.
+        params = {**{k: v for k, v in defaults.items() if k in model.variables
+                     and model.variables[k].causality == "parameter"}, **params}
+    else:
+        path = Path(fmu) if Path(fmu).is_absolute() or fmu.startswith("example:") else source.parent / fmu
+        try:
+            model = catalog.load(path)
+        except (OSError, ValueError) as exc:
+            raise _err(source, f"{where}.vehicle", str(exc)) from None
+    _check_params(source, f"{where}.vehicle_parameters", params, model)
+    try:
+        mapping = parse_mapping(table.get("mapping", {}), f"{where}.mapping")
+    except MappingError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    for contract, m in mapping.items():
+        var = model.variables.get(m.variable)
+        expected = "input" if contract in CONTRACT_INPUTS else "output"
+        if var is None:
+            near = difflib.get_close_matches(m.variable, model.variables, n=3)
+            raise _err(source, f"{where}.mapping.{contract}", f"{m.variable!r} is not a variable of {model.path.name}"
+                       + (f"; nearest: {', '.join(near)}" if near else ""))
+        if var.causality != expected:
+            raise _err(source, f"{where}.mapping.{contract}",
+                       f"{m.variable!r} is an {var.causality} of {model.path.name}; the contract's {contract} "
+                       f"needs an {expected}")
+    return SplitVehicle(model.path, params, mapping)
 
 
 def coordination_instance(vehicle: str) -> str:
     return f"{vehicle}_coord"
 
 
-def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path) -> System:
+def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path,
+                 path_follower_fmu: Path | None = None) -> System:
     """Each vehicle: an AUV FMU (with its PF controller) and a coordination FMU;
     gamma goes to the own law directly and to the neighbours over the network."""
     instances, connections, pubs, subs, record = [], [], [], [], []
     for name, start in scn.vehicles.items():
         coord = coordination_instance(name)
-        instances.append(InstanceSpec(name, auv_fmu, {"v_r": scn.v_L, **start}))
+        if name in scn.split:
+            if path_follower_fmu is None:
+                raise ValueError(f"vehicle {name}: split vehicles need the CpfPathFollower FMU")
+            _add_split(name, scn.split[name], start, scn, path_follower_fmu, instances, connections, record)
+        else:
+            instances.append(InstanceSpec(name, auv_fmu, {"v_r": scn.v_L, **start}))
+            record += [(name, var) for var in scn.record]
         instances.append(InstanceSpec(coord, coordination_fmu,
                                       {"law": LAWS[scn.law], "k": scn.k, "v_L": scn.v_L, "tau": scn.tau},
                                       feedthrough=True))
@@ -204,5 +299,32 @@ def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path) -> System
         sources = scn.plan.in_sources(name)
         subs.append(Subscription(name, coord, tuple(
             (src, f"nbr{j + 1}_gamma", f"nbr{j + 1}_valid") for j, src in enumerate(sources))))
-        record += [(name, var) for var in scn.record] + [(coord, "v_r")]
+        record.append((coord, "v_r"))
     return System(tuple(instances), tuple(connections), tuple(pubs), tuple(subs), tuple(record))
+
+
+SPLIT_RECORD = ("gamma", "gamma_dot", "eta", "x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r",
+                "e_x", "e_y", "e_z", "e_norm", "force_x", "torque_x", "torque_y", "torque_z")
+
+
+def vehicle_instance(vehicle: str) -> str:
+    return f"{vehicle}_vehicle"
+
+
+def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_follower_fmu: Path,
+               instances: list, connections: list, record: list) -> None:
+    """Path follower `name` (records under the vehicle's name) + vehicle FMU `name_vehicle`:
+    contract outputs -> follower inputs, follower forces -> vehicle inputs, through the mapping."""
+    from .mapping import CONTRACT_INPUTS, CONTRACT_OUTPUTS
+    dyn = vehicle_instance(name)
+    instances.append(InstanceSpec(name, path_follower_fmu, {"v_r": scn.v_L, **start}, feedthrough=True,
+                                  feedthrough_outputs=frozenset(CONTRACT_INPUTS)))
+    instances.append(InstanceSpec(dyn, sv.fmu, dict(sv.parameters)))
+    for contract in CONTRACT_OUTPUTS:
+        m = sv.mapping[contract]
+        connections.append(Connection(dyn, m.variable, name, contract, m.scale, m.offset))
+    for contract in CONTRACT_INPUTS:
+        m = sv.mapping[contract]
+        scale, offset = m.inverse()
+        connections.append(Connection(name, contract, dyn, m.variable, scale, offset))
+    record += [(name, var) for var in SPLIT_RECORD]

@@ -17,6 +17,11 @@ class InstanceSpec:
     start: Mapping[str, object] = field(default_factory=dict)
     # Outputs depend on inputs at the same instant (read again after inputs are set).
     feedthrough: bool = False
+    # Which outputs do (None: all of them, when feedthrough); the others are state outputs.
+    feedthrough_outputs: frozenset[str] | None = None
+
+    def passes_through(self, output: str) -> bool:
+        return self.feedthrough and (self.feedthrough_outputs is None or output in self.feedthrough_outputs)
 
 
 @dataclass(frozen=True)
@@ -63,8 +68,10 @@ class System:
 
 def feedthrough_order(system: System) -> list[str]:
     """Feed-through instances, sources first (Gauss-Seidel); an algebraic loop is an error."""
+    specs = {s.name: s for s in system.instances}
     ft = {s.name for s in system.instances if s.feedthrough}
-    deps = {name: {c.src for c in system.connections if c.dst == name and c.src in ft} for name in ft}
+    deps = {name: {c.src for c in system.connections
+                   if c.dst == name and c.src in ft and specs[c.src].passes_through(c.src_var)} for name in ft}
     order: list[str] = []
     while deps:
         ready = sorted(n for n, d in deps.items() if not d - set(order))
