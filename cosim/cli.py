@@ -78,6 +78,23 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_theory(args) -> int:
+    import json
+    from network.theory import format_report
+    from .run import load_run, theory_of
+    from .scenario import ScenarioError
+    try:
+        _, _, scn, _ = load_run(Path(args.scenario), args.build_dir, tuple(args.set))
+    except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
+        print(f"cpf theory: {exc}", file=sys.stderr)
+        return 2
+    result = theory_of(scn)
+    print(format_report(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
 def _cmd_node(args) -> int:
     from .node import serve
     return serve(args.connect, args.listen, args.run_id, args.name, args.build_dir, wait=args.wait,
@@ -146,6 +163,11 @@ def parser() -> argparse.ArgumentParser:
     n.add_argument("--zenoh-config", type=Path)
     n.add_argument("--wait", type=float, default=60.0, help="s to wait for the master before giving up")
     n.set_defaults(fn=_cmd_node)
+    t = sub.add_parser("theory", help="what the paper's analysis says about a scenario (alpha, T0, UCM, theorems)")
+    t.add_argument("scenario")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    t.add_argument("--json", help="also write the full analysis as JSON here")
+    t.set_defaults(fn=_cmd_theory)
     m = sub.add_parser("monitor", help="watch a run's network traffic live over Zenoh")
     m.add_argument("run_dir", nargs="?", help="the run's output folder (its run.json names endpoint and run id)")
     m.add_argument("--connect", help="Zenoh endpoint of the run, e.g. tcp/127.0.0.1:7447")
