@@ -1,11 +1,12 @@
 """The network emulator: a Zenoh relay that delivers messages in simulation time.
 
 The emulator knows messages, links and schedules, never FMUs or vehicles. Every
-participant (a :class:`Port`) publishes one message per step; the
-:class:`Emulator` decides each directed link with the :class:`NetworkPlan` and
-republishes the delivered messages to their receivers, stamped with the step
-they are due at. Nothing here reads the wall clock to decide anything: wall
-time only bounds how long we wait for a message before calling it lost.
+participant (a :class:`Port`) publishes one message at each step of its send
+schedule (every step unless the plan says otherwise); the :class:`Emulator`
+decides each directed link with the :class:`NetworkPlan` and republishes the
+delivered messages to their receivers, stamped with the step they are due at.
+Nothing here reads the wall clock to decide anything: wall time only bounds how
+long we wait for a message before calling it lost.
 
 Key space of one run (``<run_id>``, ``<src>``, ``<dst>``, ``<name>`` are single
 key chunks); payloads are little-endian ``struct`` formats:
@@ -32,17 +33,27 @@ channel, and the handshake can rely on declaration order:
   port only says hello once its tx publisher has a match, so a hello arriving
   proves the port's tx reaches the emulator.
 
-Watermark: a sender sends every step from step 0, in order, so once the
-emulator has processed step ``L_s`` of every sender s, no future delivery can
-be due before ``min_s L_s + 1 + min_delay``: ``W = min_s L_s + min_delay``
-(``L_s = -1`` before the first message). With a delay of at least one step W
-runs ahead of the receivers and nobody waits; with zero delay every step costs
-one loopback round trip.
+Watermark: a sender sends each step of its send schedule, in order, from its
+first send step >= 0. Once the emulator has processed sender s's message of
+step ``L_s``, s's messages of every step up to ``C_s = next_send_s(L_s + 1) - 1``
+are complete (``C_s = next_send_s(0) - 1`` before its first message), and no
+future delivery can be due before ``min_s C_s + 1 + min_delay``:
+``W = min_s C_s + min_delay``. With a delay of at least one step W runs ahead
+of the receivers and nobody waits; with zero delay every step costs one
+loopback round trip.
+
+Records: ``on_record`` gets one :class:`MessageRecord` per message and link in a
+canonical order, by (send step, sender in plan order, receiver), whatever order
+the senders' samples arrived in, so a run's log does not depend on timing.
+Records of steps not yet complete for every sender are held back; ``close()``
+hands over any still held.
 """
 
 from __future__ import annotations
 
+import bisect
 import heapq
+import operator
 import struct
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -53,7 +64,7 @@ from typing import Any
 
 import zenoh
 
-from network.schedule import Link, NetworkPlan, decide_link
+from network.schedule import NetworkPlan, SendSchedule
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
 TX = struct.Struct("<qd")
@@ -174,23 +185,27 @@ class Emulator:
         if unknown:
             raise ValueError(f"senders {unknown} are not nodes of the plan {plan.nodes}")
         self._on_record = on_record
-        self._gate = plan.gate
         self._min_delay = plan.min_delay_steps
-        self._last = {s: -1 for s in self._senders}
-        self._watermark = -1 + self._min_delay
+        self._send: dict[str, SendSchedule] = {s: plan.send_schedule(s) for s in self._senders}
+        self._last = {s: -1 for s in self._senders}  # last step processed per sender
+        # Every message of the sender up to this step has been processed.
+        self._complete = {s: self._send[s].next_send(0) - 1 for s in self._senders}
+        self._watermark = min(self._complete.values()) + self._min_delay
+        self._held: list[tuple[int, int, MessageRecord]] = []  # (send_step, sender index, record)
         self._published: int | None = None
         self._hellos: set[str] = set()
         self._entities = _Entities()
         try:
-            # tx key string -> (src, ((link, dst, rx publisher put), ...)): no parsing in the loop.
-            self._routes: dict[str, tuple[str, tuple[tuple[Link, str, Callable[..., None]], ...]]] = {}
-            for src in self._senders:
+            # tx key string -> (src, index, send schedule, ((dst, decide, rx publisher put), ...)):
+            # no parsing and no lookups by name in the loop.
+            self._routes: dict[str, tuple[str, int, SendSchedule, tuple[tuple[str, Callable[[int], int | None], Callable[..., None]], ...]]] = {}
+            for index, src in enumerate(self._senders):
                 _chunk(src, "sender name")
                 outs = []
                 for link in plan.out_links(src):
                     pub = self._entities.add(_publisher(session, key_rx(run_id, link.dst, src)))
-                    outs.append((link, link.dst, pub.put))
-                self._routes[key_tx(run_id, src)] = (src, tuple(outs))
+                    outs.append((link.dst, plan.decider(src, link.dst), pub.put))
+                self._routes[key_tx(run_id, src)] = (src, index, self._send[src], tuple(outs))
             self._clock = self._entities.add(_publisher(session, key_clock(run_id)))
             # Declared before the hello subscriber: see the module docstring.
             self._tx_sub = self._entities.add(_subscriber(session, key_tx(run_id, "*")))
@@ -236,36 +251,56 @@ class Emulator:
         recv = self._tx_sub.try_recv
         routes = self._routes
         last = self._last
-        gate = self._gate
-        on_record = self._on_record
+        complete = self._complete
+        held = self._held
         got = False
         while (sample := recv()) is not None:
             key = str(sample.key_expr)
             route = routes.get(key)
             if route is None:
                 raise NetworkProtocolError(f"emulator: message on {key!r} is not from a sender of this run")
-            src, outs = route
+            src, index, send, outs = route
             send_step, value = TX.unpack(sample.payload.to_bytes())
-            if send_step != last[src] + 1:
+            expected = complete[src] + 1 if send.period_steps == 1 else send.next_send(complete[src] + 1)
+            if send_step != expected:
                 raise NetworkProtocolError(
-                    f"emulator: sender {src!r} sent step {send_step} after step {last[src]} "
-                    "(every step must be sent once, in order, from step 0)"
+                    f"emulator: sender {src!r} sent step {send_step} after step {last[src]}, expected "
+                    f"step {expected} (each step of its send schedule, period {send.period_steps}, "
+                    f"offset {send.offset_steps} steps, once, in order)"
                 )
             last[src] = send_step
-            for link, dst, put in outs:
-                deliver = decide_link(link, gate, send_step)
+            complete[src] = send_step if send.period_steps == 1 else send.next_send(send_step + 1) - 1
+            for dst, decide, put in outs:
+                deliver = decide(send_step)
                 if deliver is None:
-                    on_record(MessageRecord(send_step, src, dst, value, False, None))
+                    held.append((send_step, index, MessageRecord(send_step, src, dst, value, False, None)))
                 else:
                     put(RX.pack(send_step, deliver, value))
-                    on_record(MessageRecord(send_step, src, dst, value, True, deliver))
+                    held.append((send_step, index, MessageRecord(send_step, src, dst, value, True, deliver)))
             got = True
         if got:
-            self._watermark = min(last.values()) + self._min_delay
+            done = min(complete.values())
+            self._watermark = done + self._min_delay
+            self._release(done)
         if self._published is None or self._watermark > self._published:
             # Published after the rx samples it covers: same link, so it arrives after them.
             self._clock.put(CLOCK.pack(self._watermark))
             self._published = self._watermark
+
+    def _release(self, done: int | None) -> None:
+        """Hand the held records of send steps <= ``done`` (all if None) to on_record, in order."""
+        held = self._held
+        if not held:
+            return
+        held.sort(key=_record_order)  # stable: a message's links stay in receiver order
+        if done is None or held[-1][0] <= done:
+            ready, self._held = held, []
+        else:
+            cut = bisect.bisect_right(held, done, key=_send_step_of)
+            ready, self._held = held[:cut], held[cut:]
+        on_record = self._on_record
+        for _, _, record in ready:
+            on_record(record)
 
     def pump(self, until_step: int | None = None, timeout: float = 10.0) -> int:
         """Relay every available message; with ``until_step``, wait until the watermark reaches it.
@@ -288,19 +323,34 @@ class Emulator:
             if time.monotonic() > deadline:
                 self.serve_handshake()
                 needed = until_step - self._min_delay
-                missing = ", ".join(f"{s} (last step {l})" for s, l in self._last.items() if l < needed)
+                missing = ", ".join(
+                    f"{s} (last step {self._last[s]})" for s, c in self._complete.items() if c < needed
+                )
                 raise NetworkTimeout(
                     f"emulator: messages of step {needed} missing from sender(s) {missing} "
                     f"after {timeout} s (needed for watermark >= {until_step})"
                 )
 
     def close(self) -> None:
-        """Undeclare every publisher and subscriber (idempotent; the session stays open)."""
-        self._entities.close()
+        """Hand over held records, undeclare everything (idempotent; the session stays open)."""
+        try:
+            self._release(None)
+        finally:
+            self._entities.close()
+
+
+_record_order = operator.itemgetter(0, 1)  # (send step, sender index) of a held record
+_send_step_of = operator.itemgetter(0)
 
 
 class Port:
-    """One network participant: sends on ``tx/<name>``, receives deliveries due at a step."""
+    """One network participant: sends on ``tx/<name>``, receives deliveries due at a step.
+
+    ``send_schedule`` (default: every step) is when this participant publishes:
+    :meth:`send` may be called every step and only sends at the schedule's steps,
+    so callers need not know the schedule. ``freshness_steps`` is how long a
+    delivered message keeps its source present (see :meth:`receive`).
+    """
 
     def __init__(
         self,
@@ -309,13 +359,17 @@ class Port:
         name: str,
         sources: Sequence[str],
         freshness_steps: int = 1,
+        send_schedule: SendSchedule | None = None,
     ) -> None:
         _chunk(run_id, "run_id")
         self.name = _chunk(name, "port name")
         self.sources = tuple(sources)
-        if freshness_steps < 1:
+        if isinstance(freshness_steps, bool) or freshness_steps < 1:
             raise ValueError(f"freshness_steps must be >= 1, got {freshness_steps}")
         self._fresh = freshness_steps
+        self.send_schedule = send_schedule if send_schedule is not None else SendSchedule()
+        self._sends = None if self.send_schedule.every_step else self.send_schedule.sends
+        self.published = 0  # messages sent
         # rx key string -> src; other sources are not reported.
         self._src_of = {key_rx(run_id, name, s): s for s in self.sources}
         self._pending: list[tuple[int, int, str, float]] = []  # heap by deliver_step
@@ -364,9 +418,17 @@ class Port:
             _pause(polls)
             polls += 1
 
-    def send(self, step: int, value: float) -> None:
-        """Publish this port's value of ``step`` (every step from 0, in order)."""
+    def send(self, step: int, value: float) -> bool:
+        """Publish this port's value of ``step`` if ``step`` is in its send schedule.
+
+        Call it for steps in increasing order (every step, or every scheduled
+        step); returns True if a message was sent.
+        """
+        if self._sends is not None and not self._sends(step):
+            return False
         self._tx_put(TX.pack(step, value))
+        self.published += 1
+        return True
 
     def _poll_clock(self) -> None:
         recv = self._clock_sub.try_recv
@@ -456,12 +518,13 @@ class InProcessNetwork:
         run_id: str,
         plan: NetworkPlan,
         on_record: Callable[[MessageRecord], None],
-        freshness_steps: int = 1,
+        freshness_steps: int | None = None,
         timeout: float = 10.0,
     ) -> None:
         self.run_id = run_id
         self.plan = plan
         self.timeout = timeout
+        self.freshness_steps = plan.freshness_steps if freshness_steps is None else freshness_steps
         self.ports: dict[str, Port] = {}
         self._stack = ExitStack()
         try:
@@ -471,9 +534,11 @@ class InProcessNetwork:
             for name in plan.nodes:
                 session = zenoh.open(peer_config(connect=[self.endpoint]))
                 self._stack.callback(session.close)
-                port = Port(session, run_id, name, plan.in_sources(name), freshness_steps)
+                port = Port(session, run_id, name, plan.in_sources(name), self.freshness_steps,
+                            plan.send_schedule(name))
                 self._stack.callback(port.close)
                 self.ports[name] = port
+            self._senders = [(n, p.send) for n, p in self.ports.items()]
             connect_all(self.emulator, self.ports.values(), timeout)
         except BaseException:
             self._stack.close()
@@ -494,16 +559,26 @@ class InProcessNetwork:
         raise AssertionError("unreachable")
 
     def exchange(self, step: int, values: Mapping[str, float]) -> dict[str, dict[str, tuple[float, int]]]:
-        """Send every port's value of ``step``, relay, and return ``{dst: {src: (value, send_step)}}``."""
+        """Send the value of ``step`` of every port that sends at ``step``, relay, and return
+        ``{dst: {src: (value, send_step)}}``.
+
+        ``values`` holds every port's value at every step (the caller need not know
+        send schedules); a port whose schedule skips ``step`` does not send it.
+        """
         if len(values) != len(self.ports) or not all(name in values for name in self.ports):
             # Checked before sending: a partial step would desynchronise the senders.
             missing = sorted(set(self.ports) - set(values))
             extra = sorted(set(values) - set(self.ports))
             raise ValueError(f"exchange at step {step}: missing values for {missing}, unknown ports {extra}")
-        for name, port in self.ports.items():
-            port.send(step, values[name])
+        for name, send in self._senders:
+            send(step, values[name])  # only at the port's send steps
         self.emulator.pump(until_step=step, timeout=self.timeout)
         return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
+
+    @property
+    def published(self) -> int:
+        """Messages the ports sent so far (one per node and send step, not per link)."""
+        return sum(p.published for p in self.ports.values())
 
     def drain(self, last_step: int, timeout: float | None = None) -> None:
         """Process every message sent up to ``last_step``, so the log holds each of them

@@ -67,7 +67,7 @@ def random_values(seed: int, n: int) -> dict[str, list[float]]:
 def predicted(plan: NetworkPlan, steps: int) -> set[Delivery]:
     out = set()
     for (src, dst) in plan.links:
-        for s in range(steps):
+        for s in plan.send_schedule(src).steps(0, steps):
             d = plan.decide(src, dst, s)
             if d is not None:
                 out.add((src, dst, s, d))
@@ -89,13 +89,16 @@ def run_lockstep(
 
 
 def check_records(plan: NetworkPlan, records: list[MessageRecord], steps: int) -> set[Delivery]:
-    """One record per link per sent step, matching plan.decide; return the delivered ones."""
+    """One record per link per send step, matching plan.decide, in the canonical order
+    (send step, sender in plan order, receiver); return the delivered ones."""
     keys = [(r.src, r.dst, r.send_step) for r in records]
     assert len(keys) == len(set(keys)), "duplicate records"
-    assert set(keys) == {(s, d, k) for (s, d) in plan.links for k in range(steps)}
+    assert set(keys) == {(s, d, k) for (s, d) in plan.links for k in plan.send_schedule(s).steps(0, steps)}
     for r in records:
         assert r.deliver_step == plan.decide(r.src, r.dst, r.send_step)
         assert r.delivered == (r.deliver_step is not None)
+    order = [(r.send_step, plan.nodes.index(r.src), r.dst) for r in records]
+    assert order == sorted(order), "records not in canonical order"
     return {(r.src, r.dst, r.send_step, r.deliver_step) for r in records if r.delivered}  # type: ignore[misc]
 
 
@@ -327,3 +330,193 @@ def test_receivers_only_report_their_listed_sources() -> None:
         for s in sessions:
             s.close()
     assert key_rx("only", "auv2", "auv3") == "cpf/only/net/rx/auv2/auv3"
+
+
+# --- random loss, jitter, send periods, freshness through Zenoh --------------------------
+
+RICH_CFG = {
+    "topology": [["auv1", "auv2"], ["auv2", "auv3"], ["auv1", "auv3"]],
+    "seed": 42,
+    "delay": 0.5,
+    "freshness": 0.4,
+    "jitter": {"max": 1.5, "reorder": False},
+    "loss": {"model": "bernoulli", "p": 0.25},
+    "outage": {"period": 6.0, "fraction_down": 0.2},
+    "send": {"period": 0.2, "periods": {"auv3": 0.3}, "offsets": {"auv2": 0.1}},
+    "links": [{"between": ["auv1", "auv3"], "jitter": {"max": 2.0, "reorder": True},
+               "loss": {"model": "gilbert-elliott", "p_good_to_bad": 0.1, "p_bad_to_good": 0.3}}],
+}
+
+
+def expected_presence(plan: NetworkPlan, steps: int, fresh: int) -> dict[int, dict[str, dict[str, tuple[int, int]]]]:
+    """From plan.decide alone: at step k, receiver dst has source src present iff the newest
+    (by send step) message delivered by k was delivered less than ``fresh`` steps ago.
+    Returns {k: {dst: {src: (send_step, deliver_step)}}}."""
+    out: dict[int, dict[str, dict[str, tuple[int, int]]]] = {k: {n: {} for n in plan.nodes} for k in range(steps)}
+    for (src, dst) in plan.links:
+        msgs = [(s, plan.decide(src, dst, s)) for s in plan.send_schedule(src).steps(0, steps)]
+        for k in range(steps):
+            due = [(s, d) for s, d in msgs if d is not None and d <= k]
+            if due:
+                s, d = max(due)
+                if k - d < fresh:
+                    out[k][dst][src] = (s, d)
+    return out
+
+
+def test_loss_jitter_send_period_and_freshness_through_zenoh() -> None:
+    plan = plan_from_config(RICH_CFG, NODES, H)
+    assert plan.freshness_steps == 4
+    values = random_values(3, STEPS)
+    records: list[MessageRecord] = []
+    rid = run_id()
+    with InProcessNetwork(rid, plan, records.append, timeout=5.0) as net:  # freshness from the plan
+        # An independent subscriber on the run's rx keys (own session, like any watcher).
+        with zenoh.open(peer_config(connect=[net.endpoint])) as watch:
+            rx = watch.declare_subscriber(f"cpf/{rid}/net/rx/**", zenoh.handlers.FifoChannel(1 << 16))
+            probe = watch.declare_subscriber(f"cpf/{rid}/watch/**", zenoh.handlers.FifoChannel(1024))
+            try:
+                deadline = time.monotonic() + 10.0
+                while probe.try_recv() is None:  # routed to the watcher from here on
+                    assert time.monotonic() < deadline, "watcher never connected"
+                    net.session.put(f"cpf/{rid}/watch/ping", b"")
+                    time.sleep(0.005)
+                presence = expected_presence(plan, STEPS, plan.freshness_steps)
+                stale = 0
+                for k in range(STEPS):
+                    out = net.exchange(k, {name: values[name][k] for name in NODES})
+                    for dst in NODES:
+                        want = {src: (values[src][s], s) for src, (s, d) in presence[k][dst].items()}
+                        assert out[dst] == want, (k, dst)
+                        stale += sum(d < k for s, d in presence[k][dst].values())
+                assert stale > 50  # the freshness window kept messages present
+                net.drain(STEPS - 1)
+                net.session.put(f"cpf/{rid}/watch/stop", b"", congestion_control=zenoh.CongestionControl.BLOCK)
+                watched, stopped = set(), False
+                deadline = time.monotonic() + 10.0
+                while not stopped:
+                    assert time.monotonic() < deadline, "stop marker never arrived"
+                    while (m := rx.try_recv()) is not None:
+                        *_, dst, src = str(m.key_expr).split("/")
+                        send, deliver, value = struct.unpack("<qqd", m.payload.to_bytes())
+                        assert struct.pack("<d", value) == struct.pack("<d", values[src][send])
+                        assert (src, dst, send, deliver) not in watched
+                        watched.add((src, dst, send, deliver))
+                    while (m := probe.try_recv()) is not None:
+                        stopped |= str(m.key_expr).endswith("/stop")
+                    time.sleep(0.001)
+                while (m := rx.try_recv()) is not None:  # published before the marker: already in
+                    raise AssertionError(f"sample after the stop marker: {m.key_expr}")
+            finally:
+                rx.undeclare()
+                probe.undeclare()
+        sent = {n: list(plan.send_schedule(n).steps(0, STEPS)) for n in NODES}
+        assert net.published == sum(len(v) for v in sent.values())
+        assert net.ports["auv3"].published == len(sent["auv3"]) == 100
+    delivered = check_records(plan, records, STEPS)
+    assert watched == delivered == predicted(plan, STEPS)
+    assert len(records) == 2 * sum(len(v) for v in sent.values())
+    dropped = [r for r in records if not r.delivered]
+    assert 0.2 * len(records) < len(dropped) < 0.6 * len(records)
+    # FIFO on the jittered links, overtaking allowed on auv1-auv3 (and it happens there).
+    for (src, dst) in plan.links:
+        got = [r.deliver_step for r in records if (r.src, r.dst) == (src, dst) and r.delivered]
+        if {src, dst} == {"auv1", "auv3"}:
+            assert got != sorted(got)
+        else:
+            assert got == sorted(got)
+
+
+def test_watermark_and_protocol_with_send_periods() -> None:
+    cfg = {"topology": [["auv1", "auv2"], ["auv2", "auv3"]],
+           "send": {"periods": {"auv1": 0.5, "auv3": 0.3}, "offsets": {"auv1": 0.2}}}
+    plan = plan_from_config(cfg, NODES, H)  # auv1 at 2, 7, 12...; auv2 every step; auv3 at 0, 3, 6...
+    with InProcessNetwork(run_id(), plan, lambda r: None, timeout=5.0) as net:
+        em, ports = net.emulator, net.ports
+        assert em.watermark == -1  # auv2 and auv3 have sent nothing; auv1 is complete up to 1
+        assert ports["auv1"].send(0, 1.0) is False and ports["auv1"].send(1, 1.0) is False
+        ports["auv2"].send(0, 2.0)
+        ports["auv3"].send(0, 3.0)
+        assert em.pump(until_step=0, timeout=2.0) == 0
+        ports["auv2"].send(1, 2.0)
+        assert em.pump(until_step=1, timeout=2.0) == 1  # auv3 is complete up to 2, auv1 up to 1
+        ports["auv2"].send(2, 2.0)
+        with pytest.raises(NetworkTimeout, match=r"step 2 missing from sender\(s\) auv1 \(last step -1\) after"):
+            em.pump(until_step=2, timeout=0.3)
+        assert ports["auv3"].send(2, 3.0) is False  # not a send step of auv3: nothing happens
+        ports["auv1"].send(2, 1.0)
+        assert em.pump(until_step=2, timeout=2.0) == 2  # now auv2 (2) is the slowest
+        for k in range(3, 7):
+            ports["auv2"].send(k, 2.0)
+        ports["auv3"].send(3, 3.0)
+        assert em.pump(until_step=5, timeout=2.0) == 5  # auv3 complete up to 5, auv1 up to 6
+        # A sender skipping one of its send steps breaks the protocol.
+        ports["auv3"]._tx_put(struct.pack("<qd", 9, 3.0))  # 6 is due first
+        with pytest.raises(NetworkProtocolError, match=r"'auv3' sent step 9 after step 3, expected step 6"):
+            em.pump(until_step=6, timeout=2.0)
+
+
+def test_records_are_in_canonical_order_whatever_the_arrival_order() -> None:
+    plan = paper_plan(0.5)
+    records: list[MessageRecord] = []
+    with InProcessNetwork(run_id(), plan, records.append, timeout=5.0) as net:
+        for name in ("auv3", "auv2"):  # auv1 comes last
+            for k in range(3):
+                net.ports[name].send(k, 0.0)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and min(net.emulator._last[n] for n in ("auv2", "auv3")) < 2:
+            net.emulator.pump()
+            time.sleep(0.001)
+        assert records == []  # held: step 0 is not complete for every sender yet
+        for k in range(3):
+            net.ports["auv1"].send(k, 0.0)
+        net.emulator.pump(until_step=2 + plan.min_delay_steps, timeout=2.0)
+        assert [(r.send_step, r.src, r.dst) for r in records] == [
+            (k, src, dst) for k in range(3) for src, dst in
+            [("auv1", "auv2"), ("auv2", "auv1"), ("auv2", "auv3"), ("auv3", "auv2")]
+        ]
+        net.ports["auv3"].send(3, 0.0)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and net.emulator._last["auv3"] < 3:
+            net.emulator.pump()
+            time.sleep(0.001)
+        assert len(records) == 12  # step 3 is held: auv1 and auv2 have not sent it
+    # Closing hands over what is still held.
+    assert [(r.send_step, r.src) for r in records[12:]] == [(3, "auv3")]
+
+
+def test_cosim_equals_the_reference_with_loss_jitter_periods_and_freshness(cpf, fmu_paths, build_dir, tmp_path):
+    """The whole co-simulation (FMUs, master, Zenoh emulator, ports) and the monolithic
+    reference agree byte for byte on results.csv under the new message semantics, and
+    network.csv holds exactly plan.decide's decisions."""
+    from cosim.fmu import load_model
+    from cosim.reference import run_reference
+    from cosim.scenario import load_scenario
+
+    sets = ["run.stop_time=60", "network.seed=7", 'network.loss={model="bernoulli", p=0.3}',
+            "network.jitter={max=1.0, reorder=false}", "network.outage={period=10.0, fraction_down=0.25}",
+            "network.send={period=0.3, periods={auv2=0.5}}", "network.freshness=1.5"]
+    args = [a for s in sets for a in ("--set", s)]
+    run = cpf("run", "scenarios/paper-fig5.toml", *args, "--no-plots", out=tmp_path / "cosim")
+    assert run.returncode == 0, run.stderr
+    model = load_model(fmu_paths["CpfAuv"], build_dir / "extracted")
+    scn = load_scenario(REPO / "scenarios/paper-fig5.toml", model, sets)
+    assert scn.plan.freshness_steps == 15
+    run_reference(scn, tmp_path / "reference.csv")
+    assert (tmp_path / "cosim" / "results.csv").read_bytes() == (tmp_path / "reference.csv").read_bytes()
+    # The semantics matter here: without the freshness window the reference differs.
+    stale = load_scenario(REPO / "scenarios/paper-fig5.toml", model, sets[:-1])
+    run_reference(stale, tmp_path / "reference-fresh1.csv")
+    assert (tmp_path / "reference-fresh1.csv").read_bytes() != (tmp_path / "reference.csv").read_bytes()
+    rows = [line.split(",") for line in (run.out / "network.csv").read_text().strip().split("\n")[1:]]
+    expect = []
+    for k in range(601):
+        for src in scn.plan.nodes:
+            if scn.plan.sends(src, k):
+                for link in scn.plan.out_links(src):
+                    d = scn.plan.decide(src, link.dst, k)
+                    expect.append((k, src, link.dst, "dropped" if d is None else "delivered", d))
+    got = [(round(float(t) / H), src, dst, status, round(float(w) / H) if w else None)
+           for t, src, dst, _, status, w in rows]
+    assert got == expect
+    assert {"dropped", "delivered"} <= {e[3] for e in expect}
