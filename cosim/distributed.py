@@ -214,6 +214,8 @@ class DistributedMaster:
                 "nodes": list(self.plan.nodes), "sources": {p.node: list(self.plan.in_sources(p.node))
                                                             for p in part.publications},
                 "freshness_steps": self.freshness_steps, "step_timeout": self.options.step_timeout,
+                "send": {p.node: [self.plan.send_schedule(p.node).period_steps,
+                                  self.plan.send_schedule(p.node).offset_steps] for p in part.publications},
             }).encode())
         ready: set[str] = set()
         while ready != set(self._links):

@@ -23,6 +23,7 @@ except ImportError:
 import zenoh
 
 from network.emulator import Port
+from network.schedule import SendSchedule
 from network.zenoh_config import peer_config
 
 from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key
@@ -116,7 +117,8 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                         for fname, blob in spec["fmus"].items()}
                 system = _system(spec["system"], fmus)
                 for node, sources in spec["sources"].items():
-                    port = Port(session, run_id, node, sources, spec["freshness_steps"])
+                    port = Port(session, run_id, node, sources, spec["freshness_steps"],
+                                SendSchedule(*spec["send"][node]))
                     ports[node] = port
                     port.handshake(timeout=wait)
                 options = MasterOptions(step=spec["step"], stop_time=spec["stop_time"],

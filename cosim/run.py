@@ -135,7 +135,8 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
                                     DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout),
-                                    {Path(spec.fmu).name: Path(spec.fmu) for spec in system.instances})
+                                    {Path(spec.fmu).name: Path(spec.fmu) for spec in system.instances},
+                                    freshness_steps=scn.plan.freshness_steps)
         driver.current = dmaster
         _write_meta(meta, out, run_id, endpoint)
         meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
@@ -252,7 +253,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     master = driver.current
     summary = summarize(recorder.columns, recorder.rows, list(scn.vehicles), k=scn.k, v_L=scn.v_L,
                         tau=scn.tau, law=scn.law, transient=scn.transient, plan=scn.plan, step=scn.step,
-                        messages={"published": (master.last_exchanged + 1) * len(system.publications),
+                        messages={"published": sum(len(scn.plan.send_schedule(p.node).steps(0, master.last_exchanged + 1))
+                                                   for p in system.publications),
                                   "link_messages": netlog.sent, "delivered": netlog.delivered,
                                   "dropped": netlog.dropped},
                         wall_time=wall, steps=master.steps_done, status=status,

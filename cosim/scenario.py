@@ -182,8 +182,11 @@ def load_scenario(path: Path, catalog: "Catalog | ModelInfo", overrides: Sequenc
     for vname in names:
         if len(plan.in_sources(vname)) > MAX_NEIGHBOURS:
             raise _err(source, "network.topology", f"{vname} has more than {MAX_NEIGHBOURS} neighbours")
+    delay = network.get("delay", 0.0)
+    if isinstance(delay, list) and delay and isinstance(delay[0], list) and len(delay[0]) == 2:
+        delay = delay[0][1]  # piecewise delay: the law assumes the first piece unless told
     tau = _number(source, coord, "tau", "coordination",
-                  default=float(network.get("delay", 0.0)) if isinstance(network.get("delay", 0.0), (int, float)) else 0.0)
+                  default=float(delay) if isinstance(delay, (int, float)) and not isinstance(delay, bool) else 0.0)
 
     defaults = raw.get("vehicle_defaults", {})
     if not isinstance(defaults, dict):
