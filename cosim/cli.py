@@ -26,6 +26,10 @@ def _cmd_build(args) -> int:
     from fmus.build import build_all
     for name, path in build_all(args.build_dir, force=args.force).items():
         print(f"{name}: {path}")
+    if args.examples:  # the third-party-style C vehicle (needs gcc)
+        from fmus.external.build_c import build_c_vehicle
+        for kind in ("cs", "me"):
+            print(f"example {kind}: {build_c_vehicle(Path(args.build_dir) / 'external', kind)}")
     return 0
 
 
@@ -76,6 +80,22 @@ def _cmd_plot(args) -> int:
         print(f"cpf plot: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _cmd_check_fmu(args) -> int:
+    from .check import check_fmu, format_report, load_mapping
+    mapping, start = {}, {}
+    try:
+        if args.map is not None:
+            mapping, start = load_mapping(args.map)
+        report = check_fmu(Path(args.fmu), role=None if args.role == "none" else args.role,
+                           mapping=mapping, start=start, kind=args.kind,
+                           extract_dir=Path(args.build_dir) / "extracted")
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"cpf check-fmu: {exc}", file=sys.stderr)
+        return 2
+    print(format_report(report))
+    return 0 if report.ok else 1
 
 
 def _cmd_theory(args) -> int:
@@ -134,6 +154,7 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build the FMUs (only those missing or stale unless --force)")
     b.add_argument("--force", action="store_true")
+    b.add_argument("--examples", action="store_true", help="also build the C vehicle example FMUs (gcc)")
     b.set_defaults(fn=_cmd_build)
     r = sub.add_parser("run", help="run a scenario file")
     r.add_argument("scenario")
@@ -163,6 +184,12 @@ def parser() -> argparse.ArgumentParser:
     n.add_argument("--zenoh-config", type=Path)
     n.add_argument("--wait", type=float, default=60.0, help="s to wait for the master before giving up")
     n.set_defaults(fn=_cmd_node)
+    c = sub.add_parser("check-fmu", help="check an FMU: FMI kind, platforms, contract variables, a few steps")
+    c.add_argument("fmu")
+    c.add_argument("--role", default="vehicle", choices=["vehicle", "none"])
+    c.add_argument("--map", type=Path, metavar="MAPPING", help='TOML: [map] contract_name = "fmu_variable"')
+    c.add_argument("--kind", choices=["cs", "me"], help="default: co-simulation when the FMU has it")
+    c.set_defaults(fn=_cmd_check_fmu)
     t = sub.add_parser("theory", help="what the paper's analysis says about a scenario (alpha, T0, UCM, theorems)")
     t.add_argument("scenario")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

@@ -55,3 +55,17 @@ def test_bad_mappings_are_rejected_before_the_run(cpf, tmp_path):
     bad.write_text((ROOT / "scenarios" / "mixed-fleet.toml").read_text().replace('force_x = "thrust"', 'force_x = "vel_x"'))
     run = cpf("run", str(bad), out=tmp_path / "o")
     assert run.returncode == 2 and "'vel_x' is an output" in run.stderr and "needs an input" in run.stderr
+
+
+def test_model_exchange_and_co_simulation_versions_agree(cpf, tmp_path):
+    """The same C model as a model-exchange FMU (the master integrates it with RK4) and as a
+    co-simulation FMU (its own RK4): both take 0.01 s RK4 sub-steps, so they agree to rounding."""
+    runs = {}
+    for kind in ("CS", "ME"):
+        run = cpf("run", "scenarios/mixed-fleet.toml", "--no-plots", "--set", "run.stop_time=60",
+                  "--set", f'vehicles.auv3.vehicle="example:CVehicle{kind}"', out=tmp_path / kind)
+        assert run.returncode == 0, run.stderr
+        runs[kind] = run.results()
+    for column in ("auv3.x", "auv3.y", "auv3.z", "auv3.yaw", "auv3.e_norm", "auv3.force_x", "auv3.gamma"):
+        assert np.allclose(runs["CS"][column], runs["ME"][column], rtol=1e-9, atol=1e-9), column
+    assert not np.array_equal(runs["CS"]["auv3.x"], runs["CS"]["auv1.x"])  # a real, different vehicle

@@ -1,0 +1,26 @@
+"""`cpf check-fmu`: the exit status says pass or fail."""
+from __future__ import annotations
+
+from fmus.external.build_c import build_c_vehicle
+
+MAP = "\n".join(['[map]', 'x = "pos_n"', 'y = "pos_e"', 'z = "pos_u"', 'roll = "phi_deg"', 'pitch = "theta_deg"',
+                 'yaw = "psi_deg"', 'u = "vel_x"', 'v = "vel_y"', 'w = "vel_z"', 'p = "rate_x"', 'q = "rate_y"',
+                 'r = "rate_z"', 'force_x = "thrust"', 'torque_x = "tau_roll"', 'torque_y = "tau_pitch"',
+                 'torque_z = "tau_yaw"']) + "\n"
+
+
+def test_check_fmu_exit_status(cpf, tmp_path):
+    fmu = build_c_vehicle(tmp_path / "ext", "me")
+    mapping = tmp_path / "map.toml"
+    mapping.write_text(MAP)
+    ok = cpf("check-fmu", str(fmu), "--map", str(mapping))
+    assert ok.returncode == 0 and "PASS" in ok.stdout and "model exchange" in ok.stdout
+    missing = cpf("check-fmu", str(fmu))
+    assert missing.returncode == 1 and "nearest: thrust" in missing.stdout and "FAIL" in missing.stdout
+    mapping.write_text(MAP.replace('force_x = "thrust"', 'force_x = "vel_x"'))
+    wrong = cpf("check-fmu", str(fmu), "--map", str(mapping))
+    assert wrong.returncode == 1 and "vel_x" in wrong.stdout
+    broken = tmp_path / "broken.fmu"
+    broken.write_bytes(b"not a zip")
+    bad = cpf("check-fmu", str(broken))
+    assert bad.returncode == 1 and "not a valid FMU" in bad.stdout + bad.stderr
