@@ -23,7 +23,7 @@ from typing import Mapping
 import numpy as np
 
 from ._jit import jit
-from .closed_loop import PF_TYPE_I, PF_TYPE_II, sub_steps
+from .closed_loop import INITIAL_PARAMS, PF_TYPE_I, PF_TYPE_II, SETUP_DEFAULTS, sub_steps
 from .params import CKETA, VEHICLE_PARAMS, vehicle_array
 from .pf_controller import pf_control
 from .vehicle import N_STATE, euler_to_quat, quat_to_rot, rot_to_euler, vehicle_rhs
@@ -47,17 +47,9 @@ CONTRACT_OUTPUTS = (
 CONTRACT_INPUT_NAMES = tuple(n for n, _ in CONTRACT_INPUTS)
 CONTRACT_OUTPUT_NAMES = tuple(n for n, _ in CONTRACT_OUTPUTS)
 
-# Initial state of the vehicle (the composite AUV's names and defaults).
-VEHICLE_INITIAL_PARAMS = (
-    ("init_x", 0.0, "initial north position [m]"), ("init_y", 0.0, "initial east position [m]"),
-    ("init_z", 0.0, "initial down position [m]"),
-    ("init_roll", 0.0, "initial roll [rad]"), ("init_pitch", 0.0, "initial pitch [rad]"),
-    ("init_yaw", 0.0, "initial yaw [rad]"),
-    ("init_u", 0.0, "initial surge velocity [m/s]"), ("init_v", 0.0, "initial sway velocity [m/s]"),
-    ("init_w", 0.0, "initial heave velocity [m/s]"), ("init_p", 0.0, "initial roll rate [rad/s]"),
-    ("init_q", 0.0, "initial pitch rate [rad/s]"), ("init_r", 0.0, "initial yaw rate [rad/s]"),
-)
-DEFAULT_INTERNAL_STEP = 0.05  # s, as the composite AUV
+# Initial state of the vehicle: the composite AUV's names and defaults, less its target's.
+VEHICLE_INITIAL_PARAMS = tuple(p for p in INITIAL_PARAMS if p[0] not in ("init_gamma", "init_eta"))
+DEFAULT_INTERNAL_STEP = SETUP_DEFAULTS["internal_step"]  # s, as the composite AUV
 
 
 def _positive_step(value: object) -> float:
