@@ -118,13 +118,16 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
 
     from .distributed import (DistributedMaster, DistributedOptions, load_deployment, placement_round_robin,
                               reap, spawn_nodes)
-    from .scenario import coordination_instance
+    from .scenario import coordination_instance, vehicle_instance
 
     dist = options.distributed
     endpoint = dist.listen or loopback_endpoint(free_tcp_port())
     vehicles = (load_deployment(dist.deployment, list(scn.vehicles)) if dist.deployment is not None
                 else placement_round_robin(list(scn.vehicles), dist.nodes))
-    placement = {node: [i for v in vs for i in (v, coordination_instance(v))] for node, vs in vehicles.items()}
+    def instances_of(v: str) -> list[str]:  # a vehicle's FMUs stay on one node
+        return [v, coordination_instance(v)] + ([vehicle_instance(v)] if v in scn.split else [])
+
+    placement = {node: [i for v in vs for i in instances_of(v)] for node, vs in vehicles.items()}
     procs = []
     if dist.zenoh_config is not None:
         config = zenoh.Config.from_file(str(dist.zenoh_config))

@@ -208,3 +208,12 @@ def test_zenoh_config_file_is_passed_through(cpf, tmp_path):
     failed = cpf("run", SCENARIO, "--no-plots", "--set", "run.stop_time=20", "--distributed", "--spawn-local", "2",
                  "--zenoh-config", str(bad), out=tmp_path / "bad")
     assert failed.returncode == 1 and "teleport" in failed.stderr
+
+
+def test_mixed_fleet_distributed_equals_in_process(cpf, tmp_path):
+    """A vehicle with its own C dynamics FMU: its three FMUs stay together on one node."""
+    args = ("run", "scenarios/mixed-fleet.toml", "--no-plots", "--set", "run.stop_time=10")
+    local = cpf(*args, out=tmp_path / "local")
+    dist = cpf(*args, "--distributed", "--spawn-local", "3", out=tmp_path / "dist")
+    assert local.returncode == 0 and dist.returncode == 0, dist.stderr
+    assert (tmp_path / "dist" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
