@@ -116,6 +116,7 @@ class DistributedOptions:
     stop_time: float
     step_timeout: float = 10.0      # s of wall time a node may take for one step
     join_timeout: float = 30.0      # s to wait for every node to announce itself and get ready
+    progress: bool = False          # a progress bar on stderr
 
 
 class _NodeLink:
@@ -230,6 +231,17 @@ class DistributedMaster:
                                   f"within {self.options.join_timeout} s")
 
     def run(self) -> int:
+        progress = None
+        if self.options.progress:
+            from tqdm import tqdm
+            progress = tqdm(total=self.n_steps, unit="step", mininterval=0.5, leave=False)
+        try:
+            return self._run(progress)
+        finally:
+            if progress is not None:
+                progress.close()
+
+    def _run(self, progress) -> int:
         h, width = self.options.step, len(self.recorder.columns)
         for k in range(self.n_steps + 1):
             if self._stop_requested:
@@ -262,6 +274,8 @@ class DistributedMaster:
             self.last_exchanged = k
             self.recorder.append(row)
             self.steps_done = k if k == self.n_steps else k + 1
+            if progress is not None and k % 100 == 0:
+                progress.update(min(100, self.n_steps - progress.n))
         return self.steps_done
 
     def close(self, grace: float = 2.0) -> None:

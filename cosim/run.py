@@ -137,7 +137,8 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     with zenoh.open(config) as session:
         emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
-                                    DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout),
+                                    DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout,
+                                                       options.progress),
                                     {Path(spec.fmu).name: Path(spec.fmu) for spec in system.instances},
                                     freshness_steps=scn.plan.freshness_steps)
         driver.current = dmaster
@@ -212,9 +213,22 @@ def theory_of(scn) -> dict:
                    k=scn.k, v_L=scn.v_L, tau=scn.tau, law=scn.law, pf_types=pf_types)
 
 
+def _warn_if_cold(models) -> None:
+    """The first run after a build compiles the physics (numba): say so, or it looks hung."""
+    import sys
+    compiled = {"CpfAuv", "CpfVehicle", "CpfPathFollower"}  # those that run jitted kernels
+    cold = [m.model_identifier for m in models if m.model_identifier in compiled
+            and not any((m.unzip_dir / "resources" / "cpf_physics" / "__pycache__").glob("*.nbi"))]
+    if cold:
+        print(f"cpf: first run of {', '.join(sorted(cold))} since it was built: compiling its physics "
+              "(numba, about 30 s each, cached afterwards)", file=sys.stderr, flush=True)
+
+
 def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     fmus, models_by_name, scn, system = load_run(scenario_path, options.build_dir, options.overrides)
     extract_dir = Path(options.build_dir) / "extracted"
+    used = {Path(spec.fmu) for spec in system.instances}
+    _warn_if_cold([m for m in models_by_name.values() if m.path in used])
     if options.distributed is not None and options.distributed.deployment is not None:
         from .distributed import load_deployment
         load_deployment(options.distributed.deployment, list(scn.vehicles))  # bad input: before the run
