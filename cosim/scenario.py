@@ -209,9 +209,18 @@ def load_scenario(path: Path, catalog: "Catalog | ModelInfo", overrides: Sequenc
             init = {k: v for k, v in split[n].parameters.items() if k in ("init_x", "init_y", "init_z")}
             vehicles[n] = {"v_L": v_L, **applicable, **init, **own}
         else:
-            _check_params(source, "vehicle_defaults", defaults, auv_model)
             _check_params(source, f"vehicles.{n}", table, auv_model)
             vehicles[n] = {"v_L": v_L, **defaults, **table}
+    # Defaults reach every vehicle: each must be a parameter of an FMU the fleet uses.
+    if split and len(split) == len(names):
+        known = [m for m in (catalog.path_follower, catalog.vehicle) if m is not None]
+    else:
+        known = [auv_model]
+    for key in defaults:
+        if not any(key in m.variables and m.variables[key].causality == "parameter" for m in known):
+            _check_params(source, "vehicle_defaults", {key: defaults[key]}, known[0])
+    if len(split) < len(names):
+        _check_params(source, "vehicle_defaults", defaults, auv_model)
     return Scenario(source, name, stop_time, step, transient, tuple(record), law, k, v_L, tau,
                     network, plan, vehicles, raw, split)
 

@@ -107,3 +107,15 @@ def test_network_log_matches_the_schedule(paper_run):
     assert summary["published"] == 3 * 12001 and summary["link_messages"] == len(rows)
     assert summary["delivered"] == sum(r[4] == "delivered" for r in rows)
     assert summary["dropped"] == sum(r[4] == "dropped" for r in rows)
+
+
+def test_cosim_equals_the_monolithic_run_of_the_same_physics(paper_run, fmu_paths, build_dir, tmp_path):
+    """FMI and Zenoh change nothing: the monolithic reference (same physics functions, same
+    step semantics, no FMUs, no network) writes a byte-identical results.csv."""
+    from cosim.fmu import load_model
+    from cosim.reference import run_reference
+    from cosim.scenario import load_scenario
+    from tests.conftest import ROOT
+    scn = load_scenario(ROOT / "scenarios" / "paper-fig5.toml", load_model(fmu_paths["CpfAuv"], build_dir / "extracted"))
+    run_reference(scn, tmp_path / "reference.csv")
+    assert (tmp_path / "reference.csv").read_bytes() == (paper_run.out / "results.csv").read_bytes()
