@@ -72,7 +72,7 @@ class Master:
             if var not in needed[name]:
                 needed[name].append(var)
         # Read plan: per instance one getter; values land in self._cache[(name, var)].
-        self._reads = [(name, needed[name], inst[name].real_getter(needed[name]))
+        self._reads = [(name, [(name, var) for var in needed[name]], inst[name].real_getter(needed[name]))
                        for name in inst if needed[name]]
         self._cache: dict[tuple[str, str], float] = {}
         self._ft_order = feedthrough_order(sys_)
@@ -91,7 +91,7 @@ class Master:
             affine = [(c.scale, c.offset) for c in conns]
             self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter,
                                   None if all(a == (1.0, 0.0) for a in affine) else affine)
-        self._ft_reads = {name: r for r in self._reads for name in [r[0]] if name in ft}
+        self._ft_reads = {r[0]: r for r in self._reads if r[0] in ft}
         # Instances whose every output passes inputs through are read only after their inputs
         # are set; those with state outputs too (gamma of a path follower) also at the start.
         all_through = {s.name for s in sys_.instances if s.feedthrough and s.feedthrough_outputs is None}
@@ -107,11 +107,8 @@ class Master:
         self._record_keys = list(sys_.record)
 
     # -- the loop -----------------------------------------------------------------------
-    def _read(self, name: str, names: list[str], getter) -> None:
-        values = getter()
-        cache = self._cache
-        for i, var in enumerate(names):
-            cache[(name, var)] = values[i]
+    def _read(self, name: str, keys: list[tuple[str, str]], getter) -> None:
+        self._cache.update(zip(keys, getter()))
 
     def _set_inputs(self, name: str) -> None:
         sources, setter, affine = self._inputs[name]
