@@ -31,7 +31,9 @@ def closest_gamma(position: np.ndarray, pp: np.ndarray) -> float:
     c2, period = pp[PC2], pp[PT]
     centre = (position[2] - pp[PZ0]) / c2 if c2 != 0.0 else 0.0
     grid = np.linspace(centre - 2.0 * period, centre + 2.0 * period, 4001)
-    dist = [float(np.sum((helix(g, pp)[0] - position) ** 2)) for g in grid]
+    ang = 2.0 * math.pi / period * grid + pp[PPHI]  # the helix of `helix`, on the whole grid at once
+    dist = ((pp[PC1] * np.cos(ang) - position[0]) ** 2 + (pp[PC1] * np.sin(ang) - position[1]) ** 2
+            + (c2 * grid + pp[PZ0] - position[2]) ** 2)
     g = float(grid[int(np.argmin(dist))])
     for _ in range(50):  # Newton on d/dg |p_d(g) - p|^2 = 0
         pd, pd1, pd2, _ = helix(g, pp)
