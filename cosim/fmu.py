@@ -50,6 +50,8 @@ SUPPORTED = {(2, "cs"), (2, "me"), (3, "cs")}
 # Start-value name that sets the RK4 sub-step of a model-exchange instance (when the FMU has
 # no variable of that name), so a scenario reads the same for the CS and ME build of a model.
 INTERNAL_STEP = "internal_step"
+# Start values a model-exchange instance takes as integrator settings (not FMU variables).
+INTEGRATOR_KEYS = (INTERNAL_STEP, "solver", "rtol", "atol")
 
 
 def kind_label(kind: str) -> str:
@@ -331,10 +333,17 @@ LOG = _LogSink()
 @dataclass(frozen=True)
 class IntegratorOptions:
     """How the master integrates a model-exchange instance (ignored for co-simulation)."""
-    internal_step: float = 0.01        # s: largest RK4 sub-step within a communication step
+    internal_step: float = 0.01        # s: RK4 sub-step; for dopri5 the largest step
     max_event_iterations: int = 100    # fmi2NewDiscreteStates calls per event before giving up
+    method: str = "rk4"                # "rk4" (fixed step) or "dopri5" (adaptive, error controlled)
+    rtol: float = 1e-6                 # dopri5: relative and absolute tolerance per state
+    atol: float = 1e-8
 
     def __post_init__(self):
+        if self.method not in ("rk4", "dopri5"):
+            raise ValueError(f"solver: expected 'rk4' or 'dopri5', got {self.method!r}")
+        if not (self.rtol > 0 and self.atol > 0):
+            raise ValueError(f"rtol and atol must be > 0, got {self.rtol!r}, {self.atol!r}")
         if not (math.isfinite(self.internal_step) and self.internal_step > 0):
             raise ValueError(f"internal_step: expected a finite step > 0 s, got {self.internal_step!r}")
         if self.max_event_iterations < 1:
@@ -562,10 +571,15 @@ class _Fmi2ModelExchange(_Fmi2):
         self._fns = None
 
     def set_start(self, values: Mapping[str, object]) -> None:
-        if INTERNAL_STEP in values and INTERNAL_STEP not in self.model.variables:
-            values = dict(values)
+        """Integrator settings ride along as start values the FMU does not have itself:
+        internal_step, solver ("rk4" | "dopri5"), rtol, atol (INTEGRATOR_KEYS)."""
+        given = {k: values[k] for k in INTEGRATOR_KEYS if k in values and k not in self.model.variables}
+        if given:
+            values = {k: v for k, v in values.items() if k not in given}
+            fields = {"internal_step": "internal_step", "solver": "method", "rtol": "rtol", "atol": "atol"}
             try:
-                self.options = replace(self.options, internal_step=float(values.pop(INTERNAL_STEP)))
+                self.options = replace(self.options, **{fields[k]: (v if k == "solver" else float(v))
+                                                       for k, v in given.items()})
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"FMU instance '{self.name}' ({self.model.path.name}): {exc}") from None
         super().set_start(values)
@@ -664,6 +678,63 @@ class _Fmi2ModelExchange(_Fmi2):
             if status:
                 check(status, f"fmi2SetContinuousStates at t = {t1:.9g} s")
 
+    # Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner; the method of MATLAB's ode45).
+    _DP_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
+    _DP_A = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
+             (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+             (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+             (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84))
+    _DP_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)  # b5 - b4
+
+    def _derivative(self, t: float, x: np.ndarray) -> np.ndarray:
+        set_time, set_x, get_der, _, _, comp = self._functions()
+        nx = self._nx
+        self._xs[:] = x
+        for status, what in ((set_time(comp, t), f"fmi2SetTime({t:.9g})"),
+                             (set_x(comp, self._xs_c, nx), f"fmi2SetContinuousStates at t = {t:.9g} s"),
+                             (get_der(comp, self._k_c[0], nx), f"fmi2GetDerivatives at t = {t:.9g} s")):
+            if status:
+                self._check(status, what)
+        return self._k[0].copy()
+
+    def _dopri5(self, t: float, t_end: float, at_t: bool) -> None:
+        """Adaptive Dormand-Prince 5(4) from t to t_end with per-state tolerances; each accepted
+        step ends with fmi2CompletedIntegratorStep and the state-event test."""
+        if not self._nx:
+            self._rk4(t, t_end, at_t)
+            if self._completed(t_end):
+                self._event(t_end, "step or state event")
+            return
+        opts, eps = self.options, 1e-12 * max(1.0, abs(t_end))
+        h = min(opts.internal_step, t_end - t)
+        x = self._x.copy()
+        k1 = self._derivative(t, x)
+        while t < t_end - eps:
+            h = min(h, t_end - t)
+            ks = [k1]
+            for i in range(1, 7):
+                xi = x + h * sum(a * k for a, k in zip(self._DP_A[i], ks))
+                ks.append(self._derivative(t + self._DP_C[i] * h, xi))
+            x5 = xi  # stage 7 is evaluated at the 5th-order solution (FSAL)
+            err = h * sum(e * k for e, k in zip(self._DP_E, ks))
+            scale = opts.atol + opts.rtol * np.maximum(np.abs(x), np.abs(x5))
+            ratio = float(np.sqrt(np.mean((err / scale) ** 2)))
+            if not math.isfinite(ratio):
+                bad = [f"{self.model.states[i]} = {float(x5[i])!r}" for i in np.flatnonzero(~np.isfinite(x5))]
+                raise self._fail(f"state is not finite in the dopri5 step from t = {t:.9g} s (h = {h:.3g} s): "
+                                 + (", ".join(bad) or "derivatives not finite"))
+            if ratio <= 1.0:  # accept: the FMU is already at (t + h, x5) from the last stage
+                t, x, k1 = t + h, x5, ks[6]
+                self._x[:] = x
+                if self._completed(t):
+                    self._event(t, "step or state event")
+                    x = self._x.copy()
+                    k1 = self._derivative(t, x)
+            h *= min(5.0, max(0.2, 0.9 * ratio ** -0.2 if ratio > 0 else 5.0))
+            h = min(h, opts.internal_step)
+            if h < 1e-12 * max(1.0, abs(t)):
+                raise self._fail(f"dopri5 step size underflow at t = {t:.9g} s")
+
     def _completed(self, t1: float) -> bool:
         """fmi2CompletedIntegratorStep and the state-event test; True when an event is due."""
         _, _, _, completed, get_z, comp = self._functions()
@@ -697,6 +768,13 @@ class _Fmi2ModelExchange(_Fmi2):
             seg_end, time_event = t_end, False
             if self._next_event <= t_end + eps:
                 seg_end, time_event = min(self._next_event, t_end), True
+            if self.options.method == "dopri5":
+                self._dopri5(t, seg_end, at_t)
+                at_t = True
+                if time_event:
+                    self._event(seg_end, "time event")
+                t = seg_end
+                continue
             n = max(1, math.ceil((seg_end - t) / h_max - 1e-9))
             dt = (seg_end - t) / n
             for i in range(n):

@@ -265,7 +265,13 @@ def _split_vehicle(source: Path, name: str, table: Mapping, catalog: "Catalog", 
             model = catalog.load(path)
         except (OSError, ValueError) as exc:
             raise _err(source, f"{where}.vehicle", str(exc)) from None
-    _check_params(source, f"{where}.vehicle_parameters", params, model)
+    from .fmu import INTEGRATOR_KEYS
+    integrator = {k for k in INTEGRATOR_KEYS if k in params and k not in model.variables}
+    if integrator and model.kind != "me":
+        raise _err(source, f"{where}.vehicle_parameters.{sorted(integrator)[0]}",
+                   f"integrator settings apply to model-exchange FMUs; {model.path.name} is {model.kind}")
+    _check_params(source, f"{where}.vehicle_parameters", {k: v for k, v in params.items() if k not in integrator},
+                  model)
     try:
         mapping = parse_mapping(table.get("mapping", {}), f"{where}.mapping")
     except MappingError as exc:

@@ -69,3 +69,22 @@ def test_model_exchange_and_co_simulation_versions_agree(cpf, tmp_path):
     for column in ("auv3.x", "auv3.y", "auv3.z", "auv3.yaw", "auv3.e_norm", "auv3.force_x", "auv3.gamma"):
         assert np.allclose(runs["CS"][column], runs["ME"][column], rtol=1e-9, atol=1e-9), column
     assert not np.array_equal(runs["CS"]["auv3.x"], runs["CS"]["auv1.x"])  # a real, different vehicle
+
+
+def test_adaptive_dopri5_for_model_exchange(cpf, tmp_path):
+    """The master's adaptive Dormand-Prince 5(4) on the ME build agrees with the CS build's
+    RK4 to the tolerance asked; a wrong setting is rejected before the run."""
+    runs = {}
+    for kind, extra in (("CS", ()), ("ME", ("--set", 'vehicles.auv3.vehicle_parameters.solver="dopri5"',
+                                            "--set", "vehicles.auv3.vehicle_parameters.rtol=1e-9",
+                                            "--set", "vehicles.auv3.vehicle_parameters.atol=1e-11"))):
+        run = cpf("run", "scenarios/mixed-fleet.toml", "--no-plots", "--set", "run.stop_time=30",
+                  "--set", f'vehicles.auv3.vehicle="example:CVehicle{kind}"', *extra, out=tmp_path / kind)
+        assert run.returncode == 0, run.stderr
+        runs[kind] = run.results()
+    for column in ("auv3.x", "auv3.y", "auv3.z", "auv3.e_norm"):
+        assert np.allclose(runs["CS"][column], runs["ME"][column], rtol=0, atol=1e-6), column
+    assert not np.array_equal(runs["CS"]["auv3.x"], runs["ME"]["auv3.x"])  # really another integrator
+    bad = cpf("run", "scenarios/mixed-fleet.toml", "--set", 'vehicles.auv3.vehicle_parameters.solver="dopri5"',
+              out=tmp_path / "bad")
+    assert bad.returncode == 2 and "integrator settings apply to model-exchange FMUs" in bad.stderr
