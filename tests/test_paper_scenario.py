@@ -119,3 +119,14 @@ def test_cosim_equals_the_monolithic_run_of_the_same_physics(paper_run, fmu_path
     scn = load_scenario(ROOT / "scenarios" / "paper-fig5.toml", load_model(fmu_paths["CpfAuv"], build_dir / "extracted"))
     run_reference(scn, tmp_path / "reference.csv")
     assert (tmp_path / "reference.csv").read_bytes() == (paper_run.out / "results.csv").read_bytes()
+
+
+def test_cpf_plot_redraws_the_figures(paper_run, cpf):
+    for name in ("trajectories.png", "coordination.png"):
+        (paper_run.out / name).unlink()
+    run = cpf("plot", str(paper_run.out))
+    assert run.returncode == 0, run.stderr
+    for name in ("trajectories.png", "coordination.png"):
+        assert (paper_run.out / name).stat().st_size > 20_000
+    missing = cpf("plot", str(paper_run.out / "nowhere"))
+    assert missing.returncode == 2 and "no results to plot" in missing.stderr
