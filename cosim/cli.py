@@ -17,8 +17,11 @@ def _hard_exit(code: int) -> None:
     block freed in __run_exit_handlers); glibc then aborts in about one run of three.
     Everything is written and closed before we get here.
     """
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, OSError):  # e.g. `cpf run ... | head`: nothing left to tell
+            pass
     os._exit(code)
 
 
@@ -216,6 +219,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         code = args.fn(args)
     except KeyboardInterrupt:
         code = 130
+    except BrokenPipeError:  # the reader of our output went away; the work itself is done
+        code = 0
     _hard_exit(code)
 
 
