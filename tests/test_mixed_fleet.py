@@ -88,3 +88,16 @@ def test_adaptive_dopri5_for_model_exchange(cpf, tmp_path):
     bad = cpf("run", "scenarios/mixed-fleet.toml", "--set", 'vehicles.auv3.vehicle_parameters.solver="dopri5"',
               out=tmp_path / "bad")
     assert bad.returncode == 2 and "integrator settings apply to model-exchange FMUs" in bad.stderr
+
+
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_a_failing_external_fmu_stops_the_run_with_its_message(cpf, tmp_path, kind):
+    """Zero surge mass (m = -ma_x) makes the C model's state non-finite at the first step: the
+    run stops there, names the instance, the time and the FMU's own message, keeps the rows."""
+    run = cpf("run", "scenarios/mixed-fleet.toml", "--no-plots", "--set", f'vehicles.auv3.vehicle="example:CVehicle{kind}"',
+              "--set", "vehicles.auv3.vehicle_parameters.m=-0.81", out=tmp_path)
+    assert run.returncode == 1
+    assert "FMU instance 'auv3_vehicle'" in run.stderr and "at t = 0 s" in run.stderr
+    assert "not finite" in run.stderr or "non-finite" in run.stderr
+    assert run.summary["status"] == "failed" and run.summary["steps"] == 0
+    assert (tmp_path / "results.csv").read_text().count("\n") == 2  # header + the row at t = 0
