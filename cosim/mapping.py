@@ -20,8 +20,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-CONTRACT_INPUTS = ("force_x", "torque_x", "torque_y", "torque_z")
-CONTRACT_OUTPUTS = ("x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
+from fmus.physics.split import CONTRACT_INPUT_NAMES as CONTRACT_INPUTS  # the contract, defined once
+from fmus.physics.split import CONTRACT_OUTPUT_NAMES as CONTRACT_OUTPUTS
+
 CONTRACT = CONTRACT_INPUTS + CONTRACT_OUTPUTS
 UNITS = {"rad": 1.0, "deg": math.pi / 180.0, "m": 1.0, "N": 1.0, "N m": 1.0, "m/s": 1.0, "rad/s": 1.0,
          "deg/s": math.pi / 180.0, "km": 1000.0, "kN": 1000.0}
