@@ -19,10 +19,12 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import os
 import queue
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -332,7 +334,9 @@ def fmu_cache_path(build_dir: Path, name: str, blob: bytes) -> Path:
     path = Path(build_dir) / "received" / f"{Path(name).stem}-{digest}" / name
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_bytes(blob)
-        tmp.rename(path)
+        # A temporary name of its own: nodes on one host share the cache and race to fill it.
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
+        with os.fdopen(fd, "wb") as file:
+            file.write(blob)
+        os.replace(tmp, path)   # atomic; the same content whoever wins
     return path

@@ -28,7 +28,7 @@ import difflib
 import hashlib
 import math
 import shutil
-import threading
+import tempfile
 import zipfile
 from collections import deque
 from dataclasses import dataclass, replace
@@ -274,8 +274,9 @@ def load_model(path: Path, extract_root: Path, kind: str | None = None) -> Model
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     unzip_dir = Path(extract_root).resolve() / f"{path.stem}-{digest}"   # fmpy needs an absolute URI
     if not (unzip_dir / "modelDescription.xml").exists():
-        tmp = unzip_dir.with_name(unzip_dir.name + f".tmp{threading.get_ident()}")
-        shutil.rmtree(tmp, ignore_errors=True)
+        unzip_dir.parent.mkdir(parents=True, exist_ok=True)
+        # A folder of its own per process and thread: nodes on one host share the cache.
+        tmp = Path(tempfile.mkdtemp(dir=unzip_dir.parent, prefix=unzip_dir.name + ".tmp"))
         try:
             fmpy.extract(str(path), unzipdir=str(tmp))
         except Exception as exc:  # a damaged member (CRC error, truncated data)
