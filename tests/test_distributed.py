@@ -217,3 +217,32 @@ def test_mixed_fleet_distributed_equals_in_process(cpf, tmp_path):
     dist = cpf(*args, "--distributed", "--spawn-local", "3", out=tmp_path / "dist")
     assert local.returncode == 0 and dist.returncode == 0, dist.stderr
     assert (tmp_path / "dist" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
+
+
+RACE = """
+import sys, threading
+from pathlib import Path
+from cosim.distributed import fmu_cache_path
+from cosim.fmu import load_model
+fmu, root, go = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
+while not go.exists():
+    pass
+cached = fmu_cache_path(root, fmu.name, fmu.read_bytes())
+print(cached.read_bytes() == fmu.read_bytes(), load_model(cached, root / "unzipped").unzip_dir)
+"""
+
+
+def test_nodes_on_one_host_fill_the_fmu_caches_at_once(fmu_paths, tmp_path):
+    """Local nodes receive the same FMU at the same moment and share one cache folder (the CI
+    failure of a fixed temporary name): every process gets a whole copy and one extraction."""
+    go = tmp_path / "go"
+    procs = [subprocess.Popen([sys.executable, "-c", RACE, str(fmu_paths["CpfAuv"]), str(tmp_path), str(go)],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(6)]
+    time.sleep(1.0)   # let them all reach the start line
+    go.touch()
+    outputs = [proc.communicate(timeout=60) for proc in procs]
+    assert all(proc.returncode == 0 for proc in procs), [err for _, err in outputs]
+    assert {out.split()[0] for out, _ in outputs} == {"True"}
+    assert len({out.split()[1] for out, _ in outputs}) == 1
+    assert not list(tmp_path.rglob("*.tmp*")), "temporary copies left behind"
