@@ -55,11 +55,12 @@ def log(msg: str) -> None:
 
 # ---------------------------------------------------------------------------- speed
 
-def time_cosim(build_dir: Path, overrides: tuple[str, ...] = ()) -> dict:
+def time_cosim(build_dir: Path, overrides: tuple[str, ...] = (), sessions: str = "shared") -> dict:
     with tempfile.TemporaryDirectory(prefix="cpf-bench-") as tmp:
         started = time.perf_counter()
         outcome = run_scenario(SCENARIO, RunOptions(out_dir=Path(tmp), build_dir=build_dir,
-                                                    overrides=overrides, progress=False, plots=False))
+                                                    overrides=overrides, progress=False, plots=False,
+                                                    network_sessions=sessions))
         wall = time.perf_counter() - started
         if outcome.error is not None:
             raise RuntimeError(f"co-simulation failed: {outcome.error}") from outcome.error
@@ -248,19 +249,22 @@ def main() -> None:
     log(f"warm-up: co-sim 10 s in {warm_cosim:.1f} s, reference 10 s in {warm_ref:.1f} s (not timed below)")
 
     # 2. speed ---------------------------------------------------------------
-    co_walls, co_loops, ref_walls = [], [], []
+    co_walls, co_loops, ref_walls, per_port_walls = [], [], [], []
     co_last, ref_last = None, None
-    for i in range(args.repeat):
+    for i in range(args.repeat):   # interleaved, so a slow spell of the machine hits all three
         co_last = time_cosim(build_dir)
         co_walls.append(co_last["wall"])
         co_loops.append(co_last["loop_wall"])
         w, ref_last = time_reference(scn)
         ref_walls.append(w)
+        per_port = time_cosim(build_dir, sessions="per-port")
+        per_port_walls.append(per_port["wall"])
         log(f"  repeat {i + 1}/{args.repeat}: co-sim {co_last['wall']:.2f} s (master loop {co_last['loop_wall']:.2f} s, "
-            f"{co_last['steps']} steps, {co_last['status']}), reference {w:.2f} s")
+            f"{co_last['steps']} steps, {co_last['status']}), reference {w:.2f} s, "
+            f"co-sim with a Zenoh session per port {per_port['wall']:.2f} s")
     steps = co_last["steps"]
     ref_steps = int(round(scn.stop_time / scn.step))
-    cs, ls, rs = stats(co_walls), stats(co_loops), stats(ref_walls)
+    cs, ls, rs, ps = stats(co_walls), stats(co_loops), stats(ref_walls), stats(per_port_walls)
     agree = None
     if co_last["gammas"]:
         agree = max(float(np.max(np.abs(co_last["gammas"][n] - ref_last.signals[f"{n}.gamma"])))
@@ -272,6 +276,8 @@ def main() -> None:
         "reference_us_per_step": {"best": rs["best"] / ref_steps * 1e6, "median": rs["median"] / ref_steps * 1e6},
         "ratio": {"best": cs["best"] / rs["best"], "median": cs["median"] / rs["median"]},
         "ratio_master_loop": {"best": ls["best"] / rs["best"], "median": ls["median"] / rs["median"]},
+        "cosim_per_port_sessions_wall_s": ps,
+        "ratio_per_port_sessions": {"best": ps["best"] / rs["best"], "median": ps["median"] / rs["median"]},
         "max_abs_gamma_diff_cosim_vs_reference": agree,
         "targets": {"wall_s": TARGET_WALL, "ratio": TARGET_RATIO},
     }
@@ -324,6 +330,8 @@ def main() -> None:
         f"{ok(sp['ratio']['median'] <= TARGET_RATIO)} (median)")
     log(f"{'ratio, master loop / monolithic':34s}{sp['ratio_master_loop']['best']:10.2f}"
         f"{sp['ratio_master_loop']['median']:10.2f}")
+    log(f"{'ratio, a Zenoh session per port':34s}{sp['ratio_per_port_sessions']['best']:10.2f}"
+        f"{sp['ratio_per_port_sessions']['median']:10.2f}   (cpf run --network-sessions per-port)")
     if agree is not None:
         log(f"co-sim vs reference, max |delta gamma| over the run: {agree:.3g}")
 

@@ -54,7 +54,8 @@ def _cmd_run(args) -> int:
     try:
         outcome = run_scenario(scenario, RunOptions(out, args.build_dir, tuple(args.set),
                                                     progress=not args.no_progress, plots=not args.no_plots,
-                                                    run_id=args.run_id, distributed=distributed))
+                                                    run_id=args.run_id, distributed=distributed,
+                                                    network_sessions=args.network_sessions))
     except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
         print(f"cpf run: {exc}", file=sys.stderr)
         return 2
@@ -167,6 +168,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
     r.add_argument("--run-id", help="key-space name of this run (default: scenario name + random)")
+    r.add_argument("--network-sessions", choices=["shared", "per-port"], default="shared",
+                   help="in-process runs: ports on the emulator's Zenoh session (default) or one session "
+                        "each, every message over TCP loopback")
     r.add_argument("--distributed", action="store_true", help="host the FMUs in `cpf node` processes")
     r.add_argument("--spawn-local", type=int, nargs="?", const=-1, default=None, metavar="N",
                    help="start the nodes on this machine (N of them, or those of --deployment)")

@@ -56,6 +56,7 @@ class RunOptions:
     plots: bool = True
     run_id: str | None = None
     distributed: DistributedRun | None = None
+    network_sessions: str = "shared"          # in-process: see network.emulator.InProcessNetwork
 
 
 @dataclass(frozen=True)
@@ -92,9 +93,10 @@ def _write_meta(meta: dict, out: Path, run_id: str, endpoint: str) -> None:
     (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
-def _run_in_process(driver: _Driver, scn, netlog, run_id: str, meta: dict, out: Path) -> None:
+def _run_in_process(driver: _Driver, scn, netlog, run_id: str, meta: dict, out: Path, sessions: str) -> None:
     master = driver.current
-    with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog) as network:
+    with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog, sessions=sessions) as network:
+        meta["network_sessions"] = sessions
         _write_meta(meta, out, run_id, network.endpoint)
         master.network = network
         master.setup()
@@ -255,7 +257,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         if options.distributed is not None:
             _run_distributed(driver, scn, system, fmus, recorder, netlog, run_id, meta, out, options)
         else:
-            _run_in_process(driver, scn, netlog, run_id, meta, out)
+            _run_in_process(driver, scn, netlog, run_id, meta, out, options.network_sessions)
     except KeyboardInterrupt as exc:
         status, error = "interrupted", exc
     except Exception as exc:  # FMU failure, network timeout, node failure...: keep what we have

@@ -23,7 +23,8 @@ key                                       payload  meaning
 ========================================  =======  ==============================================
 
 Ordering: one Zenoh session sends everything over one reliable link with one
-priority, so a receiver sees samples in publication order, across keys too.
+priority, so a receiver sees samples in publication order, across keys too
+(and a subscriber on the publisher's own session gets each sample inside put).
 Hence a port that has seen clock W also has every rx sample due by W in its
 channel, and the handshake can rely on declaration order:
 
@@ -504,13 +505,26 @@ def connect_all(emulator: Emulator, ports: Iterable[Port], timeout: float = 10.0
         polls += 1
 
 
+SESSION_LAYOUTS = ("shared", "per-port")
+
+
 class InProcessNetwork:
-    """Emulator and one port per plan node in this process, each on its own Zenoh session.
+    """Emulator and one port per plan node in this process.
 
     The emulator's session listens on ``tcp/127.0.0.1:<free port>`` (attribute
-    ``endpoint``) and every port's session connects to it: a star, so it works
-    with gossip off. Use as a context manager; everything is undeclared and
-    closed on exit, also after errors.
+    ``endpoint``), so any Zenoh peer (``cpf monitor``, a test in another process)
+    can join the run's key space. ``sessions`` says where the ports are:
+
+    - ``"shared"`` (default): on the emulator's session. Zenoh routes a put to the
+      session's own subscribers synchronously, so a step costs no loopback round
+      trip and no wake-up of Zenoh's I/O threads; remote subscribers still get
+      every sample over TCP.
+    - ``"per-port"``: each port on a session of its own that connects to the
+      emulator's: every message crosses TCP loopback twice, as between hosts.
+
+    Both give the same deliveries and the same records (nothing here depends on
+    timing). Use as a context manager; everything is undeclared and closed on
+    exit, also after errors.
     """
 
     def __init__(
@@ -520,8 +534,12 @@ class InProcessNetwork:
         on_record: Callable[[MessageRecord], None],
         freshness_steps: int | None = None,
         timeout: float = 10.0,
+        sessions: str = "shared",
     ) -> None:
+        if sessions not in SESSION_LAYOUTS:
+            raise ValueError(f"sessions must be one of {SESSION_LAYOUTS}, got {sessions!r}")
         self.run_id = run_id
+        self.sessions = sessions
         self.plan = plan
         self.timeout = timeout
         self.freshness_steps = plan.freshness_steps if freshness_steps is None else freshness_steps
@@ -532,8 +550,10 @@ class InProcessNetwork:
             self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record)
             self._stack.callback(self.emulator.close)
             for name in plan.nodes:
-                session = zenoh.open(peer_config(connect=[self.endpoint]))
-                self._stack.callback(session.close)
+                session = self.session
+                if sessions == "per-port":
+                    session = zenoh.open(peer_config(connect=[self.endpoint]))
+                    self._stack.callback(session.close)
                 port = Port(session, run_id, name, plan.in_sources(name), self.freshness_steps,
                             plan.send_schedule(name))
                 self._stack.callback(port.close)

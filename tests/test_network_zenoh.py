@@ -17,6 +17,7 @@ import pytest
 import zenoh
 
 from network.emulator import (
+    SESSION_LAYOUTS,
     Emulator,
     InProcessNetwork,
     MessageRecord,
@@ -102,12 +103,13 @@ def check_records(plan: NetworkPlan, records: list[MessageRecord], steps: int) -
     return {(r.src, r.dst, r.send_step, r.deliver_step) for r in records if r.delivered}  # type: ignore[misc]
 
 
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
 @pytest.mark.parametrize(("delay", "gate"), [(5.0, "receive"), (5.0, "send"), (0.0, "receive")])
-def test_deliveries_through_zenoh_match_the_plan(delay: float, gate: str) -> None:
+def test_deliveries_through_zenoh_match_the_plan(delay: float, gate: str, sessions: str) -> None:
     plan = paper_plan(delay, gate)
     values = random_values(1, STEPS)
     records: list[MessageRecord] = []
-    with InProcessNetwork(run_id(), plan, records.append, timeout=5.0) as net:
+    with InProcessNetwork(run_id(), plan, records.append, timeout=5.0, sessions=sessions) as net:
         seen = run_lockstep(net, values, STEPS)
         # Flush: every sent step processed, so the records are complete.
         net.emulator.pump(until_step=STEPS - 1 + plan.min_delay_steps, timeout=5.0)
@@ -178,12 +180,14 @@ WATCHER = textwrap.dedent(
 )
 
 
-def test_watcher_in_another_process_sees_every_delivery() -> None:
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
+def test_watcher_in_another_process_sees_every_delivery(sessions: str) -> None:
+    """Also with the ports on the emulator's session: the samples leave the process."""
     plan = paper_plan(5.0)
     values = random_values(2, STEPS)
     records: list[MessageRecord] = []
     rid = run_id()
-    with InProcessNetwork(rid, plan, records.append, timeout=5.0) as net:
+    with InProcessNetwork(rid, plan, records.append, timeout=5.0, sessions=sessions) as net:
         proc = subprocess.Popen(
             [sys.executable, "-c", WATCHER, net.endpoint, rid, "20"],
             stdout=subprocess.PIPE,
