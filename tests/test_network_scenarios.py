@@ -19,6 +19,18 @@ def test_same_seed_same_network_log_other_seed_other(cpf, tmp_path):
     assert 0.25 < m["dropped"] / m["link_messages"] < 0.35  # p = 0.3, ~4000 messages
 
 
+def test_session_layouts_give_the_same_bytes(cpf, tmp_path):
+    """Ports on the emulator's session or one session each (TCP loopback): same run, same files."""
+    args = ("run", "scenarios/bursty-loss.toml", "--no-plots", "--set", "run.stop_time=100")
+    shared = cpf(*args, out=tmp_path / "shared")
+    per_port = cpf(*args, "--network-sessions", "per-port", out=tmp_path / "per-port")
+    assert shared.returncode == per_port.returncode == 0, per_port.stderr
+    for name in ("results.csv", "network.csv"):
+        assert (shared.out / name).read_bytes() == (per_port.out / name).read_bytes(), name
+    assert json.loads((per_port.out / "run.json").read_text())["network_sessions"] == "per-port"
+    assert shared.summary["messages"]["dropped"] > 0
+
+
 def test_ucm_switching_agrees_although_no_graph_is_connected(cpf, tmp_path):
     theory = cpf("theory", "scenarios/ucm-switching.toml", "--json", str(tmp_path / "t.json"))
     result = json.loads((tmp_path / "t.json").read_text())
