@@ -5,16 +5,15 @@ Not a test: it prints figures (and writes them as JSON with --json PATH).
 1. Emulator cost. --nodes (100) nodes on a seeded random connected graph (a ring plus random
    chords up to an average degree of --degree (4), at most --max-neighbours (16) per node),
    Bernoulli loss p = --loss (0.2), a constant delay of --delay (1 s), h = 0.1 s, every node
-   sending every step. network.emulator.InProcessNetwork (one Zenoh session per port plus the
-   emulator's, all in this process) logs every message into a NetworkLog (network.csv in a temp
-   dir). After --warmup-steps, --steps calls of exchange(step, values) are timed: us per step and
-   per message (one message = one directed link decided for one send step), wall and CPU of all
-   threads (Zenoh's I/O threads run beside the caller). Then, without Zenoh: the pure decision
-   (plan.decide per message, and the decider closures the emulator calls), the NetworkLog write
-   per record, and a second pass split into exchange's three phases (ports send / emulator pump /
-   ports receive), so the Zenoh share is visible.
-   Should the one-session-per-port layout fail to come up, the part falls back to one emulator
-   session plus one session shared by every port (--sessions shared forces it) and says so.
+   sending every step. network.emulator.InProcessNetwork (--sessions shared: the ports on the
+   emulator's session, the default of cpf run; per-port: a session each, all in this process)
+   logs every message into a NetworkLog (network.csv in a temp dir). After --warmup-steps,
+   --steps calls of exchange(step, values) are timed: us per step and per message (one message =
+   one directed link decided for one send step), wall and CPU of all threads (Zenoh's I/O
+   threads run beside the caller). Then, without Zenoh: the pure decision (plan.decide per
+   message, and the decider closures the emulator calls), the NetworkLog write per record, and
+   a second pass split into exchange's three phases (ports send / emulator pump / ports
+   receive), so the Zenoh share is visible.
 
 2. The network's share of a --vehicles (30) vehicle co-simulation: a scenario generated in a
    temp dir like scenarios/fleet-ring-8.toml (stacked helices 3 m apart, ring topology, law 6.9,
@@ -28,9 +27,11 @@ Not a test: it prints figures (and writes them as JSON with --json PATH).
    the exchange: the ports publish gamma, the emulator drains it, and with no link the minimum
    delay is 0 steps, so every step waits for a loopback round trip. A third run therefore stubs
    exchange out (returns no deliveries; drain does nothing): the co-simulation with no network
-   work at all (the network's sessions are still opened and closed, timed separately).
+   work at all (the network's sessions are still opened and closed, timed separately): the
+   baseline of the target, (with - stubbed) / stubbed < 20 %. A fourth run gives every port a
+   Zenoh session of its own (cpf run --network-sessions per-port), against the same baseline.
    One warm-up run (1 s simulated) first, so FMU loading / numba cache loading is not timed;
-   the three runs are interleaved --repeat (3) times and the best wall times compared.
+   the four runs are interleaved --repeat (3) times and the best wall times compared.
 
 Run:  .venv/bin/python benchmarks/network.py [--repeat 3] [--steps 1000] [--stop-time 100]
                                               [--build-dir DIR] [--json PATH]
@@ -138,39 +139,6 @@ def random_graph(n: int, degree: float, max_nbrs: int, seed: int) -> tuple[list[
     return names, topo
 
 
-class SharedSessionNetwork:
-    """Fallback of part 1: the emulator on one session, every port on one second session.
-    Same exchange as InProcessNetwork.exchange (send, pump, receive)."""
-
-    def __init__(self, run_id, plan, on_record, timeout=10.0):
-        self.plan, self.timeout = plan, timeout
-        self.endpoint = loopback_endpoint(free_tcp_port())
-        self.session = zenoh.open(peer_config(listen=[self.endpoint]))
-        self.port_session = zenoh.open(peer_config(connect=[self.endpoint]))
-        self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record)
-        self.ports = {n: Port(self.port_session, run_id, n, plan.in_sources(n), plan.freshness_steps,
-                              plan.send_schedule(n)) for n in plan.nodes}
-        connect_all(self.emulator, self.ports.values(), timeout)
-
-    def exchange(self, step, values):
-        for name, port in self.ports.items():
-            port.send(step, values[name])
-        self.emulator.pump(until_step=step, timeout=self.timeout)
-        return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
-
-    def drain(self, last_step, timeout=None):
-        if last_step >= 0:
-            self.emulator.pump(until_step=last_step + self.plan.min_delay_steps,
-                               timeout=self.timeout if timeout is None else timeout)
-
-    def close(self):
-        for p in self.ports.values():
-            p.close()
-        self.emulator.close()
-        self.port_session.close()
-        self.session.close()
-
-
 def emulator_cost(args, tmp: Path) -> dict:
     names, topo = random_graph(args.nodes, args.degree, args.max_neighbours, args.seed)
     cfg = {"topology": topo, "delay": args.delay, "loss": {"model": "bernoulli", "p": args.loss},
@@ -189,26 +157,15 @@ def emulator_cost(args, tmp: Path) -> dict:
 
     netlog = NetworkLog(tmp / "network.csv", STEP)
     threads0, rss0 = threads_now(), rss_mb()
-    layout = "per-port" if args.sessions == "per-port" else "shared"
+    layout = args.sessions
     t0 = time.perf_counter()
-    net = None
-    if layout == "per-port":
-        try:
-            net = InProcessNetwork("bench-net", plan, netlog)
-        except Exception as exc:  # too heavy: say so and fall back
-            fig["per_port_failed"] = f"{type(exc).__name__}: {exc}"
-            log(f"InProcessNetwork with {len(names) + 1} sessions failed after "
-                f"{time.perf_counter() - t0:.2f} s: {fig['per_port_failed']}; falling back to shared sessions")
-            layout = "shared"
-            t0 = time.perf_counter()
-    if net is None:
-        net = SharedSessionNetwork("bench-net-shared", plan, netlog)
+    net = InProcessNetwork("bench-net", plan, netlog, sessions=layout)
     setup = time.perf_counter() - t0
-    sessions = len(names) + 1 if layout == "per-port" else 2
+    sessions = len(names) + 1 if layout == "per-port" else 1
     fig["layout"] = {"kind": layout, "sessions": sessions, "setup_s": setup,
                      "threads_before": threads0, "threads_after": threads_now(),
                      "rss_mb_before": rss0, "rss_mb_after": rss_mb()}
-    log(f"layout: {'InProcessNetwork' if layout == 'per-port' else 'SharedSessionNetwork (fallback)'}, "
+    log(f"layout: InProcessNetwork(sessions={layout!r}), "
         f"{sessions} Zenoh sessions in this process; setup + handshake {setup:.2f} s, "
         f"OS threads {threads0} -> {fig['layout']['threads_after']}, RSS {rss0:.0f} -> "
         f"{fig['layout']['rss_mb_after']:.0f} MB")
@@ -432,13 +389,13 @@ class NetTimer:
 
 
 def cosim_run(path: Path, out: Path, build_dir: Path, timer: NetTimer, stub: bool,
-              overrides: tuple[str, ...] = ()) -> dict:
+              overrides: tuple[str, ...] = (), sessions: str = "shared") -> dict:
     timer.reset()
     timer.stub = stub
     gc.collect()
     c0, t0 = time.process_time(), time.perf_counter()
     outcome = run_scenario(path, RunOptions(out_dir=out, build_dir=build_dir, overrides=overrides,
-                                            progress=False, plots=False))
+                                            progress=False, plots=False, network_sessions=sessions))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     timer.stub = False
     if outcome.error is not None:
@@ -483,13 +440,15 @@ def cosim_share(args, tmp: Path) -> dict:
         cosim_run(with_net, tmp / "warm", build_dir, timer, False, ("run.stop_time=1.0",))
         fig["warmup_s"] = time.perf_counter() - t0
         log(f"warm-up: 1 s simulated in {fig['warmup_s']:.1f} s (builds if stale, loads FMUs / numba cache; not timed)")
-        runs: dict[str, list[dict]] = {"network": [], "empty_topology": [], "no_exchange": []}
-        kinds = [("network", with_net, False), ("empty_topology", no_net, False), ("no_exchange", with_net, True)]
+        runs: dict[str, list[dict]] = {"network": [], "empty_topology": [], "network_per_port": [],
+                                       "no_exchange": []}
+        kinds = [("network", with_net, False, "shared"), ("empty_topology", no_net, False, "shared"),
+                 ("network_per_port", with_net, False, "per-port"), ("no_exchange", with_net, True, "shared")]
         if args.no_stub:
-            kinds = kinds[:2]
+            kinds = kinds[:3]
         for r in range(args.repeat):
-            for kind, path, stub in kinds:
-                res = cosim_run(path, tmp / f"{kind}-{r}", build_dir, timer, stub)
+            for kind, path, stub, sessions in kinds:
+                res = cosim_run(path, tmp / f"{kind}-{r}", build_dir, timer, stub, sessions=sessions)
                 runs[kind].append(res)
                 log(f"  run {r + 1} {kind:15s} wall {res['wall_s']:6.2f} s (loop {res['loop_wall_s']:6.2f} s), "
                     f"in network {res['network_s']:5.2f} s = {100 * res['share_of_wall']:4.1f} % "
@@ -514,6 +473,9 @@ def cosim_share(args, tmp: Path) -> dict:
     if runs["no_exchange"]:
         b_stub = best("no_exchange")
         est["with_minus_noexchange_over_noexchange"] = (b_net["wall_s"] - b_stub["wall_s"]) / b_stub["wall_s"]
+        b_pp = best("network_per_port")
+        est["per_port_minus_noexchange_over_noexchange"] = (b_pp["wall_s"] - b_stub["wall_s"]) / b_stub["wall_s"]
+        est["target_met_against_stub"] = est["with_minus_noexchange_over_noexchange"] < TARGET_SHARE
     est["target"] = TARGET_SHARE
     est["target_met_direct"] = b_net["share_of_wall"] < TARGET_SHARE
     fig["estimates"] = est
@@ -533,8 +495,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--warmup-steps", type=int, default=100)
     ap.add_argument("--steps", type=int, default=1000, help="timed exchange steps of part 1")
-    ap.add_argument("--sessions", choices=("per-port", "shared"), default="per-port",
-                    help="part 1 layout: InProcessNetwork (default) or one session for all ports")
+    ap.add_argument("--sessions", choices=("shared", "per-port"), default="shared",
+                    help="part 1 layout: ports on the emulator's session (default) or one session each")
     ap.add_argument("--vehicles", type=int, default=30)
     ap.add_argument("--stop-time", type=float, default=100.0, help="s simulated in part 2")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions of part 2's runs")
@@ -577,7 +539,7 @@ def main() -> None:
         lay = e["layout"]
         rows += [
             (f"1. {e['nodes']} nodes, {e['directed_links']} directed links, p={e['loss_p']}, "
-             f"delay {e['delay_s']:g} s, {lay['sessions']} Zenoh sessions ({lay['kind']})", ""),
+             f"delay {e['delay_s']:g} s, {lay['sessions']} Zenoh session{'s' if lay['sessions'] > 1 else ''} ({lay['kind']})", ""),
             ("   setup + handshake", f"{lay['setup_s']:.2f} s, {lay['threads_after']} OS threads, "
                                      f"RSS +{lay['rss_mb_after'] - lay['rss_mb_before']:.0f} MB"),
             ("   exchange per step (mean / median / p90)",
@@ -605,6 +567,7 @@ def main() -> None:
         rows += [(f"2. {c['vehicles']} vehicles ({c['fmus']} FMUs), {c['stop_time_s']:g} s = {c['steps']} steps, "
                   f"best of {c['repeat']}", "")]
         for kind, label in (("network", "with network"), ("empty_topology", "empty topology"),
+                            ("network_per_port", "with network, a session per port"),
                             ("no_exchange", "exchange stubbed out")):
             if kind in c["runs"]:
                 b = best(kind)
@@ -625,7 +588,10 @@ def main() -> None:
         ]
         if "with_minus_noexchange_over_noexchange" in est:
             rows.append(("   (with - exchange stubbed) / exchange stubbed",
-                         f"{100 * est['with_minus_noexchange_over_noexchange']:+.1f} %"))
+                         f"{100 * est['with_minus_noexchange_over_noexchange']:+.1f} %  (target < "
+                         f"{100 * TARGET_SHARE:.0f} %: {'met' if est['target_met_against_stub'] else 'NOT met'})"))
+            rows.append(("   same, a Zenoh session per port",
+                         f"{100 * est['per_port_minus_noexchange_over_noexchange']:+.1f} %"))
     width = max(len(a) for a, b in rows if b)
     for a, b in rows:
         log(f"{a:<{width}}  {b}" if b else a)
