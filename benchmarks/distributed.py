@@ -1,7 +1,8 @@
 """Benchmark: the paper scenario in one process against master + emulator + 3 node processes.
 
 Prints the wall time of both (best of --repeat), the ratio (target: distributed < 3x the
-in-process run) and the per-step overhead of distributed stepping.  FMUs are built and the
+in-process run) and the per-step overhead of distributed stepping, with the master commanding
+--window steps ahead (default 4) and, as a baseline in the same run, waiting for every step.  FMUs are built and the
 numba cache warmed first, so neither run pays for compilation.
 
     .venv/bin/python benchmarks/distributed.py [--repeat 2] [--stop-time 1200] [--build-dir DIR]
@@ -35,28 +36,37 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--stop-time", type=float, default=1200.0)
+    p.add_argument("--window", type=int, default=4, help="cpf run --window of the distributed run")
     p.add_argument("--build-dir", type=Path, default=Path(os.environ.get("CPF_BUILD_DIR", ROOT / "build")))
     args = p.parse_args()
     with tempfile.TemporaryDirectory(prefix="cpf_bench_") as tmp:
         tmp = Path(tmp)
         run(args.build_dir, tmp / "warm", 10.0)  # build + numba cache
-        local, dist = [], []
-        for i in range(args.repeat):
+        local, dist, strict = [], [], []
+        for i in range(args.repeat):   # interleaved, so a slow spell of the machine hits all three
             w, s_local = run(args.build_dir, tmp / f"local{i}", args.stop_time)
             local.append((w, s_local["wall_time"]))
-            w, s_dist = run(args.build_dir, tmp / f"dist{i}", args.stop_time, "--distributed", "--spawn-local", "3")
+            w, s_dist = run(args.build_dir, tmp / f"dist{i}", args.stop_time, "--distributed", "--spawn-local", "3",
+                            "--window", str(args.window))
             dist.append((w, s_dist["wall_time"]))
-            same = (tmp / f"local{i}" / "results.csv").read_bytes() == (tmp / f"dist{i}" / "results.csv").read_bytes()
-            print(f"repeat {i + 1}: in-process {local[-1][1]:.2f} s, distributed {dist[-1][1]:.2f} s "
-                  f"(process walls {local[-1][0]:.2f} / {dist[-1][0]:.2f} s); results identical: {same}")
+            w, s_strict = run(args.build_dir, tmp / f"strict{i}", args.stop_time, "--distributed", "--spawn-local",
+                              "3", "--window", "1")
+            strict.append((w, s_strict["wall_time"]))
+            same = all((tmp / f"local{i}" / "results.csv").read_bytes() == (tmp / f"{d}{i}" / "results.csv").read_bytes()
+                       for d in ("dist", "strict"))
+            print(f"repeat {i + 1}: in-process {local[-1][1]:.2f} s, distributed {dist[-1][1]:.2f} s, "
+                  f"window 1 {strict[-1][1]:.2f} s (process walls {local[-1][0]:.2f} / {dist[-1][0]:.2f} / "
+                  f"{strict[-1][0]:.2f} s); results identical: {same}")
         steps = s_local["steps"]
         best_local, best_dist = min(x[1] for x in local), min(x[1] for x in dist)
+        best_strict = min(x[1] for x in strict)
         print(f"\npaper scenario, {args.stop_time:g} s simulated, {steps} steps, 3 vehicles, {os.cpu_count()} cores")
         print(f"  in-process (1 process)                  {best_local:7.2f} s  {best_local / steps * 1e6:7.0f} us/step")
         print(f"  distributed (master+emulator, 3 nodes)  {best_dist:7.2f} s  {best_dist / steps * 1e6:7.0f} us/step")
         print(f"  per-step overhead of distributed stepping {(best_dist - best_local) / steps * 1e6:7.0f} us/step")
         ratio = best_dist / best_local
         print(f"  ratio distributed / in-process          {ratio:7.2f}   target < 3: {'PASS' if ratio < 3 else 'FAIL'}")
+        print(f"  same, --window 1 (wait for every step)  {best_strict:7.2f} s  ratio {best_strict / best_local:.2f}")
         print("  (wall times are the runs' own, from FMU set-up to the last step; node start-up included)")
 
 

@@ -47,10 +47,13 @@ def _cmd_run(args) -> int:
         if args.deployment is None and (spawn == bool(args.nodes) or args.spawn_local == -1):
             print("cpf run: --distributed needs --spawn-local N, --nodes N or --deployment FILE", file=sys.stderr)
             return 2
+        if args.window < 1:
+            print(f"cpf run: --window must be >= 1 step, got {args.window}", file=sys.stderr)
+            return 2
         distributed = DistributedRun(nodes=max(args.spawn_local or 0, args.nodes), spawn_local=spawn,
                                      listen=args.listen, step_timeout=args.step_timeout,
                                      join_timeout=args.join_timeout, zenoh_config=args.zenoh_config,
-                                     deployment=args.deployment)
+                                     deployment=args.deployment, window=args.window)
     try:
         outcome = run_scenario(scenario, RunOptions(out, args.build_dir, tuple(args.set),
                                                     progress=not args.no_progress, plots=not args.no_plots,
@@ -180,6 +183,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--listen", help="master endpoint for nodes, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:<free>)")
     r.add_argument("--zenoh-config", type=Path, help="Zenoh configuration file (TLS, authentication, access control)")
     r.add_argument("--step-timeout", type=float, default=10.0, help="s a node may take for one step")
+    r.add_argument("--window", type=int, default=4, metavar="N",
+                   help="distributed: steps the master commands ahead of the last complete one, capped at "
+                        "the network's minimum delay (1 = wait for every node at every step)")
     r.add_argument("--join-timeout", type=float, default=60.0, help="s to wait for every node to join")
     r.set_defaults(fn=_cmd_run)
     n = sub.add_parser("node", help="host FMU instances of a distributed run")

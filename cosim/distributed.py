@@ -119,6 +119,7 @@ class DistributedOptions:
     step_timeout: float = 10.0      # s of wall time a node may take for one step
     join_timeout: float = 30.0      # s to wait for every node to announce itself and get ready
     progress: bool = False          # a progress bar on stderr
+    window: int = 4                 # steps commanded ahead of the last complete one (1 = wait each step)
 
 
 class _NodeLink:
@@ -244,40 +245,58 @@ class DistributedMaster:
                 progress.close()
 
     def _run(self, progress) -> int:
-        h, width = self.options.step, len(self.recorder.columns)
-        for k in range(self.n_steps + 1):
+        """Command up to `window` steps ahead and record each step once every node answered it.
+
+        Nodes are coupled only through the emulator, whose watermark holds a node back until
+        every delivery due at its step is published; so a node that runs ahead computes the
+        same numbers, and overlapping the round trips with the nodes' work is safe.  The window
+        is capped at the network's minimum delay: within it a node never waits for the
+        emulator (with zero delay every step waits for all, as in strict lockstep)."""
+        h, width, n = self.options.step, len(self.recorder.columns), self.n_steps
+        window = max(1, min(self.options.window, self.plan.min_delay_steps))
+        rows: dict[int, list[float]] = {}
+        pending: dict[int, set[str]] = {}
+        expect = {name: 0 for name in self._links}   # each node answers its steps in order
+        issued = done = 0                            # next step to command / to record
+        deadline = time.monotonic() + self.options.step_timeout
+        while done <= n:
             if self._stop_requested:
-                raise KeyboardInterrupt(f"interrupted at t = {k * h:.6g} s (step {k})")
-            for link in self._links.values():
-                link.cmd.put(CMD.pack(k))
-            row = [0.0] * width
-            row[0] = k * h
-            pending = set(self._links)
-            deadline = time.monotonic() + self.options.step_timeout
-            while pending:
-                self.emulator.pump()
-                event = self._event(self._poll)
-                if event is None or event[0] != "reply":
-                    if time.monotonic() > deadline:
-                        raise NodeFailure(f"node(s) {', '.join(sorted(pending))} did not answer step {k} "
-                                          f"(t = {k * h:.6g} s) within {self.options.step_timeout} s")
-                    continue
-                _, name, data = event
-                step, status = REPLY_HEAD.unpack_from(data)
-                if status != 0:
-                    raise NodeFailure(f"node '{name}' failed at t = {k * h:.6g} s: "
-                                      f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
-                if step != k:
-                    raise NodeFailure(f"node '{name}' answered step {step} to step {k}")
-                values = struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size)
-                for j, v in zip(self._slots[name], values):
-                    row[j + 1] = v
-                pending.discard(name)
-            self.last_exchanged = k
-            self.recorder.append(row)
-            self.steps_done = k if k == self.n_steps else k + 1
-            if progress is not None and k % 100 == 0:
-                progress.update(min(100, self.n_steps - progress.n))
+                raise KeyboardInterrupt(f"interrupted at t = {done * h:.6g} s (step {done})")
+            self.emulator.pump()   # before commanding: the nodes find the newest watermark
+            while issued <= n and issued < done + window:
+                for link in self._links.values():
+                    link.cmd.put(CMD.pack(issued))
+                rows[issued] = [issued * h] + [0.0] * (width - 1)
+                pending[issued] = set(self._links)
+                issued += 1
+            event = self._event(self._poll)
+            if event is None or event[0] != "reply":
+                if time.monotonic() > deadline:
+                    raise NodeFailure(f"node(s) {', '.join(sorted(pending[done]))} did not answer step {done} "
+                                      f"(t = {done * h:.6g} s) within {self.options.step_timeout} s")
+                continue
+            _, name, data = event
+            step, status = REPLY_HEAD.unpack_from(data)
+            if status != 0:
+                raise NodeFailure(f"node '{name}' failed at t = {step * h:.6g} s: "
+                                  f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
+            if step != expect[name]:
+                raise NodeFailure(f"node '{name}' answered step {step}, expected step {expect[name]}")
+            expect[name] += 1
+            values = struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size)
+            row = rows[step]
+            for j, v in zip(self._slots[name], values):
+                row[j + 1] = v
+            pending[step].discard(name)
+            while done in pending and not pending[done]:
+                del pending[done]
+                self.recorder.append(rows.pop(done))
+                self.last_exchanged = done
+                self.steps_done = done if done == n else done + 1
+                if progress is not None and done % 100 == 0:
+                    progress.update(min(100, n - progress.n))
+                done += 1
+                deadline = time.monotonic() + self.options.step_timeout
         return self.steps_done
 
     def close(self, grace: float = 2.0) -> None:

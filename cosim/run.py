@@ -45,6 +45,7 @@ class DistributedRun:
     join_timeout: float = 60.0                # s to wait for every node
     zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
     deployment: Path | None = None            # node -> vehicles file; default round-robin
+    window: int = 4                           # steps commanded ahead (1 = wait for every step)
 
 
 @dataclass(frozen=True)
@@ -140,12 +141,13 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
                                     DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout,
-                                                       options.progress),
+                                                       options.progress, dist.window),
                                     {Path(spec.fmu).name: Path(spec.fmu) for spec in system.instances},
                                     freshness_steps=scn.plan.freshness_steps)
         driver.current = dmaster
         _write_meta(meta, out, run_id, endpoint)
         meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
+        meta["window"] = max(1, min(dist.window, scn.plan.min_delay_steps))
         (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         try:
             if dist.spawn_local:

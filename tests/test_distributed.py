@@ -219,6 +219,22 @@ def test_mixed_fleet_distributed_equals_in_process(cpf, tmp_path):
     assert (tmp_path / "dist" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
 
 
+@pytest.mark.parametrize(("scenario", "window"), [("scenarios/random-loss.toml", "1"),
+                                                  ("scenarios/random-loss.toml", "50"),
+                                                  ("scenarios/section5-example.toml", "4")])
+def test_commanding_ahead_changes_no_number(cpf, tmp_path, scenario, window):
+    """The master commands up to --window steps ahead (capped at the minimum delay: 20 steps
+    here, 0 in section 5, where every step waits for every node): same files as in-process."""
+    args = ("run", scenario, "--no-plots", "--set", "run.stop_time=60")
+    local = cpf(*args, out=tmp_path / "local")
+    dist = cpf(*args, "--distributed", "--spawn-local", "3", "--window", window, out=tmp_path / "dist")
+    assert local.returncode == 0 and dist.returncode == 0, dist.stderr
+    for name in ("results.csv", "network.csv"):
+        assert (dist.out / name).read_bytes() == (local.out / name).read_bytes(), name
+    capped = {"1": 1, "50": 20, "4": 1}[window]
+    assert json.loads((dist.out / "run.json").read_text())["window"] == capped
+
+
 RACE = """
 import sys, threading
 from pathlib import Path
