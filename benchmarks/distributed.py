@@ -2,8 +2,8 @@
 
 Prints the wall time of both (best of --repeat), the ratio (target: distributed < 3x the
 in-process run) and the per-step overhead of distributed stepping, with the master commanding
---window steps ahead (default 4) and, as a baseline in the same run, waiting for every step.  FMUs are built and the
-numba cache warmed first, so neither run pays for compilation.
+--window steps ahead (default 32) and, as a baseline in the same run, waiting for every step.
+FMUs are built and the numba cache warmed first, so no run pays for compilation.
 
     .venv/bin/python benchmarks/distributed.py [--repeat 2] [--stop-time 1200] [--build-dir DIR]
 """
@@ -36,7 +36,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--stop-time", type=float, default=1200.0)
-    p.add_argument("--window", type=int, default=4, help="cpf run --window of the distributed run")
+    p.add_argument("--window", type=int, default=32, help="cpf run --window of the distributed run")
     p.add_argument("--build-dir", type=Path, default=Path(os.environ.get("CPF_BUILD_DIR", ROOT / "build")))
     args = p.parse_args()
     with tempfile.TemporaryDirectory(prefix="cpf_bench_") as tmp:

@@ -183,7 +183,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--listen", help="master endpoint for nodes, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:<free>)")
     r.add_argument("--zenoh-config", type=Path, help="Zenoh configuration file (TLS, authentication, access control)")
     r.add_argument("--step-timeout", type=float, default=10.0, help="s a node may take for one step")
-    r.add_argument("--window", type=int, default=4, metavar="N",
+    r.add_argument("--window", type=int, default=32, metavar="N",
                    help="distributed: steps the master commands ahead of the last complete one, capped at "
                         "the network's minimum delay (1 = wait for every node at every step)")
     r.add_argument("--join-timeout", type=float, default=60.0, help="s to wait for every node to join")

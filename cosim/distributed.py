@@ -119,7 +119,7 @@ class DistributedOptions:
     step_timeout: float = 10.0      # s of wall time a node may take for one step
     join_timeout: float = 30.0      # s to wait for every node to announce itself and get ready
     progress: bool = False          # a progress bar on stderr
-    window: int = 4                 # steps commanded ahead of the last complete one (1 = wait each step)
+    window: int = 32                # steps commanded ahead of the last complete one (1 = wait each step)
 
 
 class _NodeLink:

@@ -45,7 +45,7 @@ class DistributedRun:
     join_timeout: float = 60.0                # s to wait for every node
     zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
     deployment: Path | None = None            # node -> vehicles file; default round-robin
-    window: int = 4                           # steps commanded ahead (1 = wait for every step)
+    window: int = 32                          # steps commanded ahead (1 = wait for every step)
 
 
 @dataclass(frozen=True)
