@@ -12,7 +12,9 @@ Key space of a run (besides the emulator's cpf/<run_id>/net/**):
   cpf/<run_id>/node/<node>/cmd      master -> node  <q step (-1: stop)
   cpf/<run_id>/node/<node>/reply    node -> master  <qq step, status, then row doubles or
                                                     (status 1) a UTF-8 error message
-One exchange per node and communication step, not one per variable.
+One exchange per node and communication step, not one per variable.  Commands run up to a
+window ahead of the last step every node answered (see DistributedMaster._run); a node answers
+its steps in order.
 """
 from __future__ import annotations
 
