@@ -12,10 +12,11 @@ real_getter, real_setter, boolean_setter, do_step, close), so the master does no
 kind it drives.  A model-exchange FMU is integrated by the instance itself over each
 communication step: fixed-step classical RK4, n = ceil(h / internal_step) equal sub-steps
 landing on t + h, inputs held over the step, time and continuous states set for every stage,
-fmi2CompletedIntegratorStep after every sub-step.  Events: time events split the step and are
-hit exactly; step events (completedIntegratorStep) and state events (a sign change of an
-event indicator, detected at the end of a sub-step: located to within one sub-step, not
-root-found) run the event iteration there.  A non-finite state stops the run with the
+fmi2CompletedIntegratorStep after every accepted sub-step.  Events: time events split the step
+and are hit exactly; step events (completedIntegratorStep) run the event iteration at the end
+of their sub-step; state events (a sign change of an event indicator over a sub-step) are
+located by bisection on RK4 steps from the sub-step's start to within `event_tolerance` s,
+and the event iteration runs just after the crossing; integration then goes on from there.  A non-finite state stops the run with the
 instance name, the time and the states that went bad.
 
 Kind choice: an FMU that has both kinds runs as co-simulation unless `load_model(..., kind=
@@ -51,7 +52,7 @@ SUPPORTED = {(2, "cs"), (2, "me"), (3, "cs")}
 # no variable of that name), so a scenario reads the same for the CS and ME build of a model.
 INTERNAL_STEP = "internal_step"
 # Start values a model-exchange instance takes as integrator settings (not FMU variables).
-INTEGRATOR_KEYS = (INTERNAL_STEP, "solver", "rtol", "atol")
+INTEGRATOR_KEYS = (INTERNAL_STEP, "solver", "rtol", "atol", "event_tolerance")
 
 
 def kind_label(kind: str) -> str:
@@ -339,6 +340,7 @@ class IntegratorOptions:
     method: str = "rk4"                # "rk4" (fixed step) or "dopri5" (adaptive, error controlled)
     rtol: float = 1e-6                 # dopri5: relative and absolute tolerance per state
     atol: float = 1e-8
+    event_tolerance: float = 1e-10     # s: width of the bracket a state event is located in
 
     def __post_init__(self):
         if self.method not in ("rk4", "dopri5"):
@@ -347,6 +349,8 @@ class IntegratorOptions:
             raise ValueError(f"rtol and atol must be > 0, got {self.rtol!r}, {self.atol!r}")
         if not (math.isfinite(self.internal_step) and self.internal_step > 0):
             raise ValueError(f"internal_step: expected a finite step > 0 s, got {self.internal_step!r}")
+        if not (math.isfinite(self.event_tolerance) and self.event_tolerance > 0):
+            raise ValueError(f"event_tolerance: expected a finite time > 0 s, got {self.event_tolerance!r}")
         if self.max_event_iterations < 1:
             raise ValueError(f"max_event_iterations: expected >= 1, got {self.max_event_iterations!r}")
 
@@ -573,11 +577,12 @@ class _Fmi2ModelExchange(_Fmi2):
 
     def set_start(self, values: Mapping[str, object]) -> None:
         """Integrator settings ride along as start values the FMU does not have itself:
-        internal_step, solver ("rk4" | "dopri5"), rtol, atol (INTEGRATOR_KEYS)."""
+        internal_step, solver ("rk4" | "dopri5"), rtol, atol, event_tolerance (INTEGRATOR_KEYS)."""
         given = {k: values[k] for k in INTEGRATOR_KEYS if k in values and k not in self.model.variables}
         if given:
             values = {k: v for k, v in values.items() if k not in given}
-            fields = {"internal_step": "internal_step", "solver": "method", "rtol": "rtol", "atol": "atol"}
+            fields = {"internal_step": "internal_step", "solver": "method", "rtol": "rtol", "atol": "atol",
+                      "event_tolerance": "event_tolerance"}
             try:
                 self.options = replace(self.options, **{fields[k]: (v if k == "solver" else float(v))
                                                        for k, v in given.items()})
@@ -701,10 +706,11 @@ class _Fmi2ModelExchange(_Fmi2):
     def _dopri5(self, t: float, t_end: float, at_t: bool) -> None:
         """Adaptive Dormand-Prince 5(4) from t to t_end with per-state tolerances; each accepted
         step ends with fmi2CompletedIntegratorStep and the state-event test."""
-        if not self._nx:
+        if not self._nx:   # no states: nothing to integrate, indicators can only follow time
             self._rk4(t, t_end, at_t)
-            if self._completed(t_end):
-                self._event(t_end, "step or state event")
+            crossed = self._crossed(t_end)
+            if self._completed(t_end) or crossed:
+                self._event(t_end, "state event" if crossed else "step event")
             return
         opts, eps = self.options, 1e-12 * max(1.0, abs(t_end))
         h = min(opts.internal_step, t_end - t)
@@ -725,31 +731,60 @@ class _Fmi2ModelExchange(_Fmi2):
                 raise self._fail(f"state is not finite in the dopri5 step from t = {t:.9g} s (h = {h:.3g} s): "
                                  + (", ".join(bad) or "derivatives not finite"))
             if ratio <= 1.0:  # accept: the FMU is already at (t + h, x5) from the last stage
+                t0, x0 = t, x
                 t, x, k1 = t + h, x5, ks[6]
                 self._x[:] = x
-                if self._completed(t):
-                    self._event(t, "step or state event")
-                    x = self._x.copy()
+                crossed = self._crossed(t)
+                if crossed:
+                    t = self._locate(t0, x0, t)
+                if self._completed(t) or crossed:
+                    self._event(t, "state event" if crossed else "step event")
+                    x = self._x.copy()   # the event may have re-initialised the states
                     k1 = self._derivative(t, x)
             h *= min(5.0, max(0.2, 0.9 * ratio ** -0.2 if ratio > 0 else 5.0))
             h = min(h, opts.internal_step)
             if h < 1e-12 * max(1.0, abs(t)):
                 raise self._fail(f"dopri5 step size underflow at t = {t:.9g} s")
 
+    def _crossed(self, t1: float) -> bool:
+        """Read the event indicators at the FMU's (t1, x): has any changed sign since the last
+        accepted point?  (Before fmi2CompletedIntegratorStep, which only sees accepted points.)"""
+        if not self._nz:
+            return False
+        get_z, comp = self._functions()[4:]
+        status = get_z(comp, self._z_c, self._nz)
+        if status:
+            self._check(status, f"fmi2GetEventIndicators at t = {t1:.9g} s")
+        return bool(np.any((self._z > 0) != (self._z_prev > 0)))
+
+    def _locate(self, t0: float, x0: np.ndarray, t1: float) -> float:
+        """Bisect [t0, t1] for the first sign change of an indicator, each trial point one RK4
+        step from (t0, x0); leave the FMU just after it, at (t_r, x(t_r)), and return t_r."""
+        left, right = t0, t1
+        tol = max(self.options.event_tolerance, 4e-16 * abs(t1))
+        while right - left > tol:
+            mid = 0.5 * (left + right)
+            self._x[:] = x0
+            self._rk4(t0, mid, False)
+            if self._crossed(mid):
+                right = mid
+            else:
+                left = mid
+        self._x[:] = x0
+        self._rk4(t0, right, False)
+        if not self._crossed(right):   # cannot happen for a bracket from _crossed; say so if it does
+            raise self._fail(f"state event between t = {t0:.9g} s and {t1:.9g} s could not be located")
+        return right
+
     def _completed(self, t1: float) -> bool:
-        """fmi2CompletedIntegratorStep and the state-event test; True when an event is due."""
-        _, _, _, completed, get_z, comp = self._functions()
+        """fmi2CompletedIntegratorStep at an accepted point; True when the FMU asks for an event."""
+        completed, comp = self._functions()[3], self._functions()[5]
         status = completed(comp, 1, ctypes.byref(self._enter_event), ctypes.byref(self._terminate))
         if status:
             self._check(status, f"fmi2CompletedIntegratorStep at t = {t1:.9g} s")
         if self._terminate.value:
             raise self._fail(f"the FMU requested termination at t = {t1:.9g} s (fmi2CompletedIntegratorStep)")
         if self._nz:
-            status = get_z(comp, self._z_c, self._nz)
-            if status:
-                self._check(status, f"fmi2GetEventIndicators at t = {t1:.9g} s")
-            if np.any((self._z > 0) != (self._z_prev > 0)):
-                return True
             self._z_prev[:] = self._z
         return bool(self._enter_event.value)
 
@@ -759,7 +794,6 @@ class _Fmi2ModelExchange(_Fmi2):
         self._time = time
         t_end = time + step
         eps = 1e-12 * max(1.0, abs(t_end))
-        h_max = self.options.internal_step
         t, at_t = time, False     # the FMU's time may differ from `time` by rounding: set it
         while t < t_end - eps:
             if self._next_event <= t + eps:        # due now
@@ -776,18 +810,32 @@ class _Fmi2ModelExchange(_Fmi2):
                     self._event(seg_end, "time event")
                 t = seg_end
                 continue
-            n = max(1, math.ceil((seg_end - t) / h_max - 1e-9))
-            dt = (seg_end - t) / n
-            for i in range(n):
-                t0 = t + i * dt
-                t1 = seg_end if i == n - 1 else t + (i + 1) * dt
-                self._rk4(t0, t1, at_t)
-                at_t = True
-                if self._completed(t1):
-                    self._event(t1, "step or state event")
-            if time_event:
-                self._event(seg_end, "time event")
-            t = seg_end
+            t = self._rk4_segment(t, seg_end, at_t)
+            at_t = True
+            if t >= seg_end - eps:
+                if time_event:
+                    self._event(seg_end, "time event")
+                t = seg_end
+
+    def _rk4_segment(self, t: float, seg_end: float, at_t: bool) -> float:
+        """Equal RK4 sub-steps from t to seg_end, or up to the first state event (located and
+        handled): returns the time reached."""
+        n = max(1, math.ceil((seg_end - t) / self.options.internal_step - 1e-9))
+        dt = (seg_end - t) / n
+        watch = self._nz > 0
+        for i in range(n):
+            t0 = t + i * dt
+            t1 = seg_end if i == n - 1 else t + (i + 1) * dt
+            x0 = self._x.copy() if watch else None
+            self._rk4(t0, t1, at_t or i > 0)
+            if watch and self._crossed(t1):
+                t_r = self._locate(t0, x0, t1)
+                self._completed(t_r)
+                self._event(t_r, "state event")
+                return t_r
+            if self._completed(t1):
+                self._event(t1, "step event")
+        return seg_end
 
 
 class _Fmi3CoSimulation(FmuInstance):

@@ -85,14 +85,15 @@ DECAY_C = r"""
 #include "fmi2Functions.h"
 
 #define GUID "%GUID%"
-enum { VR_X = 1, VR_DERX = 2, VR_EVENTS = 4, VR_INIT_ITERS = 5, VR_CROSSINGS = 6,
-       VR_A = 10, VR_X0, VR_T_NAN, VR_T_EVENT, VR_JUMP, VR_ITERS_NEEDED, VR_LEVEL, VR_C, VR_U = 20 };
+enum { VR_X = 1, VR_DERX = 2, VR_EVENTS = 4, VR_INIT_ITERS = 5, VR_CROSSINGS = 6, VR_T_CROSSING = 7,
+       VR_A = 10, VR_X0, VR_T_NAN, VR_T_EVENT, VR_JUMP, VR_ITERS_NEEDED, VR_LEVEL, VR_C, VR_BOUNCE,
+       VR_U = 20 };
 
 typedef struct {
     fmi2CallbackFunctions cb;
     char name[64];
-    double time, x, u, a, x0, t_nan, t_event, jump, iters_needed, level, c;
-    double events, init_iters, crossings;
+    double time, x, u, a, x0, t_nan, t_event, jump, iters_needed, level, c, bounce;
+    double events, init_iters, crossings, t_crossing;
     int ct_entered, event_done, above;
 } Model;
 
@@ -108,13 +109,20 @@ static double *ref(Model *m, fmi2ValueReference vr) {
     case VR_T_NAN: return &m->t_nan;    case VR_T_EVENT: return &m->t_event;
     case VR_JUMP: return &m->jump;      case VR_ITERS_NEEDED: return &m->iters_needed;
     case VR_LEVEL: return &m->level;    case VR_U: return &m->u;
-    case VR_C: return &m->c;
+    case VR_C: return &m->c;            case VR_BOUNCE: return &m->bounce;
+    case VR_T_CROSSING: return &m->t_crossing;
     default: return NULL;
     }
 }
-static void count_crossing(Model *m) {
+/* A crossing of x = level; with bounce > 0, falling through it resets x to level + bounce
+   (ME: at the located state event; CS: at the end of the step).  1 if x was reset. */
+static int count_crossing(Model *m) {
     int above = m->x > m->level;
-    if (above != m->above) { m->crossings += 1; m->above = above; }
+    if (above == m->above) return 0;
+    m->crossings += 1; m->above = above; m->t_crossing = m->time;
+    if (above || m->bounce <= 0) return 0;
+    m->x = m->level + m->bounce; m->above = 1;
+    return 1;
 }
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -175,7 +183,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
         m->x += m->jump; m->events += 1; m->event_done = 1;
         e->valuesOfContinuousStatesChanged = fmi2True;
     }
-    count_crossing(m);
+    if (count_crossing(m)) e->valuesOfContinuousStatesChanged = fmi2True;
     if (m->t_event >= 0 && !m->event_done) { e->nextEventTimeDefined = fmi2True; e->nextEventTime = m->t_event; }
     return fmi2OK;
 }
@@ -216,14 +224,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 
 def _decay_md() -> str:
     params = [("a", 10, -1.0), ("x0", 11, 1.0), ("t_nan", 12, 1e300), ("t_event", 13, -1.0),
-              ("jump", 14, 1.0), ("iterations_needed", 15, 1.0), ("level", 16, -1e300), ("c", 17, 0.0)]
+              ("jump", 14, 1.0), ("iterations_needed", 15, 1.0), ("level", 16, -1e300), ("c", 17, 0.0),
+              ("bounce", 18, 0.0)]
     rows = ['<ScalarVariable name="x" valueReference="1" causality="output" variability="continuous" '
             'initial="calculated"><Real/></ScalarVariable>',
             '<ScalarVariable name="der(x)" valueReference="2" causality="local" variability="continuous" '
             'initial="calculated"><Real derivative="1"/></ScalarVariable>']
     rows += [f'<ScalarVariable name="{n}" valueReference="{vr}" causality="output" variability="discrete" '
              f'initial="calculated"><Real/></ScalarVariable>'
-             for n, vr in (("events", 4), ("init_iterations", 5), ("crossings", 6))]
+             for n, vr in (("events", 4), ("init_iterations", 5), ("crossings", 6), ("t_crossing", 7))]
     rows += [f'<ScalarVariable name="{n}" valueReference="{vr}" causality="parameter" variability="fixed" '
              f'initial="exact"><Real start="{v!r}"/></ScalarVariable>' for n, vr, v in params]
     rows.append('<ScalarVariable name="u" valueReference="20" causality="input" variability="continuous">'
@@ -237,7 +246,7 @@ def _decay_md() -> str:
     {chr(10).join('    ' + r for r in rows)}
   </ModelVariables>
   <ModelStructure>
-    <Outputs><Unknown index="1"/><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/></Outputs>
+    <Outputs><Unknown index="1"/><Unknown index="3"/><Unknown index="4"/><Unknown index="5"/><Unknown index="6"/></Outputs>
     <Derivatives><Unknown index="2"/></Derivatives>
   </ModelStructure>
 </fmiModelDescription>
@@ -547,6 +556,30 @@ def test_decay_time_event_state_event_and_initial_iteration(decay_fmu, work, kin
     assert r[-1, 3] == 1.0 and r[np.searchsorted(t, 1.65), 3] == 0.0
     if kind == "me":
         assert r[0, 4] == 3.0                            # fmi2NewDiscreteStates until done
+
+
+@pytest.mark.parametrize(("solver", "tol"), [("rk4", 1e-9), ("dopri5", 1e-8)])
+def test_me_state_events_are_located(decay_fmu, work, solver, tol):
+    """x' = -x from 1; each time x falls through 0.5 it is reset to 1 (a state event with a
+    state reset), so the crossings are at k ln 2 = 0.693, 1.386, 2.079, 2.773 s, between
+    sub-steps and communication points.  Located by bisection, each crossing time and the
+    sawtooth x(t) = exp(-(t - k ln 2)) are exact to `tol`; handling the event at the end of
+    its 0.01 s sub-step instead would be off by up to 1e-2 s and 1e-2 in x."""
+    model = load_model(decay_fmu, work / "x", kind="me")
+    start = {"level": 0.5, "bounce": 0.5, "internal_step": 0.01, "solver": solver,
+             "rtol": 1e-10, "atol": 1e-12}
+    _, rows = run_master(model, start, ("x", "crossings", "t_crossing"), 3.0, 0.1, work / "x", name="saw")
+    r = rows.array()
+    t, x, crossings, t_crossing = r.T
+    k = np.floor(t / math.log(2.0) + 1e-12)
+    assert np.array_equal(crossings, k) and crossings[-1] == 4
+    assert np.abs(t_crossing - k * math.log(2.0)).max() < tol
+    assert np.abs(x - np.exp(-(t - k * math.log(2.0)))).max() < tol
+
+
+def test_state_event_tolerance_is_checked():
+    with pytest.raises(ValueError, match="event_tolerance"):
+        IntegratorOptions(event_tolerance=0.0)
 
 
 def test_decay_time_dependent_rhs_me_against_exact_cs(decay_fmu, work):
