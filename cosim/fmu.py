@@ -16,8 +16,8 @@ fmi2CompletedIntegratorStep after every accepted sub-step.  Events: time events 
 and are hit exactly; step events (completedIntegratorStep) run the event iteration at the end
 of their sub-step; state events (a sign change of an event indicator over a sub-step) are
 located by bisection on RK4 steps from the sub-step's start to within `event_tolerance` s,
-and the event iteration runs just after the crossing; integration then goes on from there.  A non-finite state stops the run with the
-instance name, the time and the states that went bad.
+and the event iteration runs just after the crossing; integration then goes on from there.
+A non-finite state stops the run with the instance name, the time and the states that went bad.
 
 Kind choice: an FMU that has both kinds runs as co-simulation unless `load_model(..., kind=
 "me")` asks otherwise; a forced kind the FMU lacks is an error that names the file.
@@ -759,26 +759,30 @@ class _Fmi2ModelExchange(_Fmi2):
 
     def _locate(self, t0: float, x0: np.ndarray, t1: float) -> float:
         """Bisect [t0, t1] for the first sign change of an indicator, each trial point one RK4
-        step from (t0, x0); leave the FMU just after it, at (t_r, x(t_r)), and return t_r."""
-        left, right = t0, t1
+        step from (t0, x0); leave the FMU just after it, at (t_r, x(t_r)), and return t_r.
+        The FMU is at (t1, x1), past the crossing, when called."""
+        left, right, x_right = t0, t1, self._x.copy()
         tol = max(self.options.event_tolerance, 4e-16 * abs(t1))
         while right - left > tol:
             mid = 0.5 * (left + right)
             self._x[:] = x0
             self._rk4(t0, mid, False)
             if self._crossed(mid):
-                right = mid
+                right, x_right = mid, self._x.copy()
             else:
                 left = mid
-        self._x[:] = x0
-        self._rk4(t0, right, False)
-        if not self._crossed(right):   # cannot happen for a bracket from _crossed; say so if it does
-            raise self._fail(f"state event between t = {t0:.9g} s and {t1:.9g} s could not be located")
+        self._x[:] = x_right
+        set_time, set_x, _, _, _, comp = self._functions()
+        for status, what in ((set_time(comp, right), f"fmi2SetTime({right:.9g})"),
+                             (set_x(comp, self._x_c, self._nx), f"fmi2SetContinuousStates at t = {right:.9g} s")):
+            if status:
+                self._check(status, what)
+        self._crossed(right)   # the indicators of the point the event iteration starts from
         return right
 
     def _completed(self, t1: float) -> bool:
         """fmi2CompletedIntegratorStep at an accepted point; True when the FMU asks for an event."""
-        completed, comp = self._functions()[3], self._functions()[5]
+        _, _, _, completed, _, comp = self._functions()
         status = completed(comp, 1, ctypes.byref(self._enter_event), ctypes.byref(self._terminate))
         if status:
             self._check(status, f"fmi2CompletedIntegratorStep at t = {t1:.9g} s")
