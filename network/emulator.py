@@ -74,7 +74,9 @@ CLOCK = struct.Struct("<q")
 
 # Big enough that a receiver never fills a channel between two polls: a full
 # FIFO channel blocks the Zenoh thread feeding it, and with BLOCK congestion
-# control that would stall the publisher too.
+# control that would stall the publisher too (with the ports on the emulator's
+# session, the publisher is the polling thread itself).  Every channel is
+# drained each step and holds at most one step's samples.
 CHANNEL_CAPACITY = 1 << 16
 HELLO_PERIOD_S = 0.005
 _SPIN_POLLS = 200  # polls with sleep(0) before falling back to 50 us sleeps
