@@ -30,7 +30,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import zenoh
 
@@ -103,8 +103,17 @@ def split_system(system: System, instances: set[str]) -> System:
                   tuple(r for r in system.record if r[0] in instances))
 
 
-def system_to_json(system: System) -> dict:
-    return {"instances": [{"name": s.name, "fmu": Path(s.fmu).name, "start": dict(s.start),
+def fmu_wire_names(paths: Iterable[Path]) -> dict[Path, str]:
+    """The file name each FMU travels under: its own, or <stem>-<sha256 prefix><suffix> where
+    two different FMUs share a name (two vendors' vehicle.fmu)."""
+    distinct = sorted({Path(p).resolve() for p in paths})
+    digest = {p: hashlib.sha256(p.read_bytes()).hexdigest()[:12] for p in distinct}
+    shared = {p.name for p in distinct if len({digest[q] for q in distinct if q.name == p.name}) > 1}
+    return {p: f"{p.stem}-{digest[p]}{p.suffix}" if p.name in shared else p.name for p in distinct}
+
+
+def system_to_json(system: System, wire_names: Mapping[Path, str]) -> dict:
+    return {"instances": [{"name": s.name, "fmu": wire_names[Path(s.fmu).resolve()], "start": dict(s.start),
                            "feedthrough": s.feedthrough,
                            "feedthrough_outputs": None if s.feedthrough_outputs is None else sorted(s.feedthrough_outputs)}
                           for s in system.instances],
@@ -156,11 +165,12 @@ class DistributedMaster:
 
     def __init__(self, session: zenoh.Session, run_id: str, system: System, placement: Mapping[str, Sequence[str]],
                  plan: NetworkPlan, emulator: Emulator, recorder, options: DistributedOptions,
-                 fmu_files: Mapping[str, Path], freshness_steps: int = 1):
+                 freshness_steps: int = 1):
         self.session, self.run_id, self.system, self.plan = session, run_id, system, plan
         self.emulator, self.recorder, self.options = emulator, recorder, options
         self.placement = {n: list(i) for n, i in placement.items()}
-        self.fmu_files, self.freshness_steps = dict(fmu_files), freshness_steps
+        self.freshness_steps = freshness_steps
+        self._wire_names = fmu_wire_names(s.fmu for s in system.instances)
         self.n_steps = int(round(options.stop_time / options.step))
         self.steps_done = 0
         self.last_exchanged = -1
@@ -210,12 +220,12 @@ class DistributedMaster:
                 raise NodeFailure(f"node(s) {', '.join(missing)} did not join run '{self.run_id}' "
                                   f"within {self.options.join_timeout} s")
             self._event(0.05)
-        blobs = {Path(p).name: base64.b64encode(Path(p).read_bytes()).decode() for p in self.fmu_files.values()}
+        blobs = {wire: base64.b64encode(path.read_bytes()).decode() for path, wire in self._wire_names.items()}
         for name, link in self._links.items():
             part = self._parts[name]
-            used = {Path(s.fmu).name for s in part.instances}
+            used = {self._wire_names[Path(s.fmu).resolve()] for s in part.instances}
             link.setup.put(json.dumps({
-                "system": system_to_json(part), "fmus": {f: blobs[f] for f in used},
+                "system": system_to_json(part, self._wire_names), "fmus": {f: blobs[f] for f in used},
                 "step": self.options.step, "stop_time": self.options.stop_time,
                 "nodes": list(self.plan.nodes), "sources": {p.node: list(self.plan.in_sources(p.node))
                                                             for p in part.publications},

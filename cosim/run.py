@@ -142,7 +142,6 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
                                     DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout,
                                                        options.progress, dist.window),
-                                    {Path(spec.fmu).name: Path(spec.fmu) for spec in system.instances},
                                     freshness_steps=scn.plan.freshness_steps)
         driver.current = dmaster
         _write_meta(meta, out, run_id, endpoint)

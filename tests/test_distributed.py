@@ -235,6 +235,26 @@ def test_commanding_ahead_changes_no_number(cpf, tmp_path, scenario, window):
     assert json.loads((dist.out / "run.json").read_text())["window"] == capped
 
 
+def test_two_vehicle_fmus_with_one_file_name(cpf, build_dir, fmu_paths, tmp_path):
+    """Two vendors' vehicle.fmu: different files, one name.  Each node gets the right one."""
+    from fmus.external.build_c import build_c_vehicle
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    shutil.copy(fmu_paths["CpfVehicle"], tmp_path / "a" / "vehicle.fmu")
+    shutil.copy(build_c_vehicle(build_dir / "external", "cs"), tmp_path / "b" / "vehicle.fmu")
+    text = (ROOT / "scenarios" / "mixed-fleet.toml").read_text()
+    text = text.replace('vehicle = "example:CVehicleCS"', 'vehicle = "b/vehicle.fmu"')
+    text = text.replace("[vehicles.auv2]\n", '[vehicles.auv2]\nvehicle = "a/vehicle.fmu"\n')
+    text += "\n[vehicles.auv2.vehicle_parameters]\ninit_x = 5.0\ninit_y = -15.0\ninit_z = 0.0\n"
+    scenario = tmp_path / "two-vendors.toml"
+    scenario.write_text(text)
+    args = ("run", str(scenario), "--no-plots", "--set", "run.stop_time=4")
+    local = cpf(*args, out=tmp_path / "local")
+    dist = cpf(*args, "--distributed", "--spawn-local", "3", out=tmp_path / "dist")
+    assert local.returncode == 0 and dist.returncode == 0, dist.stderr
+    assert (dist.out / "results.csv").read_bytes() == (local.out / "results.csv").read_bytes()
+
+
 RACE = """
 import sys, threading
 from pathlib import Path
