@@ -12,6 +12,9 @@ Key space of a run (besides the emulator's cpf/<run_id>/net/**):
   cpf/<run_id>/node/<node>/cmd      master -> node  <q step (-1: stop)
   cpf/<run_id>/node/<node>/reply    node -> master  <qq step, status, then row doubles or
                                                     (status 1) a UTF-8 error message
+  cpf/<run_id>/sig/up/<instance>/<state|through>    node -> master  <q step, then doubles:
+  cpf/<run_id>/sig/down/<instance>/<state|through>  master -> nodes  outputs of an instance that
+        feed instances on other nodes (RemoteGroup; the master relays up to down)
 One exchange per node and communication step, not one per variable.  Commands run up to a
 window ahead of the last step every node answered (see DistributedMaster._run); a node answers
 its steps in order.
@@ -37,7 +40,7 @@ import zenoh
 from network.emulator import Emulator, NetworkTimeout
 from network.schedule import NetworkPlan
 
-from .system import System
+from .system import RemoteGroup, System, feedthrough_order
 
 CMD = struct.Struct("<q")
 REPLY_HEAD = struct.Struct("<qq")
@@ -52,16 +55,23 @@ def key(run_id: str, *parts: str) -> str:
     return "/".join(("cpf", run_id, *parts))
 
 
+def signal_key(run_id: str, direction: str, group: RemoteGroup) -> str:
+    """Outputs crossing nodes: `up` from the exporting node to the master, `down` from the
+    master to the importing nodes (peers do not route for each other with gossip off)."""
+    return key(run_id, "sig", direction, group.instance, "through" if group.through else "state")
+
+
 def placement_round_robin(vehicles: Sequence[str], n_nodes: int) -> dict[str, list[str]]:
-    """Vehicle i on node (i mod n): its AUV and coordination FMUs stay together."""
+    """Vehicle i on node (i mod n): deployment entries, as a deployment file would give them."""
     nodes: dict[str, list[str]] = {f"node{j + 1}": [] for j in range(n_nodes)}
     for i, vehicle in enumerate(vehicles):
         nodes[f"node{i % n_nodes + 1}"].append(vehicle)
     return {n: v for n, v in nodes.items() if v}
 
 
-def load_deployment(path: Path, vehicles: Sequence[str]) -> dict[str, list[str]]:
-    """A deployment file: `[nodes]` mapping each node name to the vehicles it hosts."""
+def load_deployment(path: Path, vehicles: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:
+    """A deployment file: `[nodes]` mapping each node name to what it hosts, vehicle names and
+    FMU instance names (`vehicles`: each vehicle's instances).  Checked, returned as written."""
     import tomllib
     path = Path(path)
     try:
@@ -72,35 +82,73 @@ def load_deployment(path: Path, vehicles: Sequence[str]) -> dict[str, list[str]]
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
     unknown = sorted(set(raw) - {"nodes"})
     if unknown or not isinstance(raw.get("nodes"), dict) or not raw["nodes"]:
-        raise ValueError(f"{path}: expected one table [nodes] of node = [vehicles]"
+        raise ValueError(f"{path}: expected one table [nodes] of node = [vehicles or FMU instances]"
                          + (f"; unknown key(s) {', '.join(unknown)}" if unknown else ""))
+    instances = {i: v for v, hosted in vehicles.items() for i in hosted}
     placed: dict[str, str] = {}
     for node, hosted in raw["nodes"].items():
         if not isinstance(hosted, list) or not all(isinstance(v, str) for v in hosted):
-            raise ValueError(f"{path}: nodes.{node}: expected a list of vehicle names")
+            raise ValueError(f"{path}: nodes.{node}: expected a list of vehicle or FMU instance names")
         for v in hosted:
-            if v not in vehicles:
-                raise ValueError(f"{path}: nodes.{node}: unknown vehicle {v!r} (the scenario has {', '.join(vehicles)})")
+            if v not in vehicles and v not in instances:
+                raise ValueError(f"{path}: nodes.{node}: unknown vehicle or FMU instance {v!r} (vehicles: "
+                                 f"{', '.join(vehicles)}; instances: {', '.join(instances)})")
             if v in placed:
-                raise ValueError(f"{path}: nodes.{node}: vehicle {v!r} is already on node {placed[v]!r}")
+                raise ValueError(f"{path}: nodes.{node}: {v!r} is already on node {placed[v]!r}")
             placed[v] = node
-    missing = [v for v in vehicles if v not in placed]
+    missing = [v for v, hosted in vehicles.items() if v not in placed and not all(i in placed for i in hosted)]
     if missing:
         raise ValueError(f"{path}: vehicle(s) {', '.join(missing)} are on no node")
     return {node: list(hosted) for node, hosted in raw["nodes"].items() if hosted}
 
 
-def split_system(system: System, instances: set[str]) -> System:
-    """The part of `system` hosted on one node; connections must not cross nodes."""
-    for c in system.connections:
-        if (c.src in instances) != (c.dst in instances):
-            raise ValueError(f"connection {c.src}.{c.src_var} -> {c.dst}.{c.dst_var} crosses nodes: "
-                             "place both instances on the same node (signals between nodes go over the network)")
-    return System(tuple(s for s in system.instances if s.name in instances),
-                  tuple(c for c in system.connections if c.dst in instances),
-                  tuple(p for p in system.publications if p.instance in instances),
-                  tuple(s for s in system.subscriptions if s.instance in instances),
-                  tuple(r for r in system.record if r[0] in instances))
+def place_instances(entries: Mapping[str, Sequence[str]], vehicles: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:
+    """Deployment entries -> the FMU instances on each node: a vehicle brings those of its
+    instances that no node names on its own (so `auv3_vehicle` can live apart)."""
+    named = {name for hosted in entries.values() for name in hosted if name not in vehicles}
+    placement: dict[str, list[str]] = {}
+    for node, hosted in entries.items():
+        for name in hosted:
+            mine = [i for i in vehicles[name] if i not in named] if name in vehicles else [name]
+            placement.setdefault(node, []).extend(mine)
+    return {node: hosted for node, hosted in placement.items() if hosted}
+
+
+def split_system(system: System, placement: Mapping[str, Sequence[str]]) -> dict[str, System]:
+    """The part of `system` each node hosts: its instances, the connections into them (from
+    anywhere), and the outputs that cross between nodes, one group per instance and kind
+    (state / feed-through), the same group on the exporting and every importing node."""
+    node_of = {i: n for n, hosted in placement.items() for i in hosted}
+    unplaced = [s.name for s in system.instances if s.name not in node_of]
+    if unplaced:
+        raise ValueError(f"instance(s) {', '.join(unplaced)} are on no node")
+    for p in system.publications:   # one network port per vehicle: it sends and receives
+        for sub in system.subscriptions:
+            if sub.node == p.node and node_of[sub.instance] != node_of[p.instance]:
+                raise ValueError(f"{p.instance} (sends {p.node}'s {p.variable}) and {sub.instance} (receives "
+                                 f"{p.node}'s messages) must be on one node: {node_of[p.instance]} / "
+                                 f"{node_of[sub.instance]}")
+    specs = {s.name: s for s in system.instances}
+    crossing = [c for c in system.connections if node_of[c.src] != node_of[c.dst]]
+    variables: dict[tuple[str, bool], set[str]] = {}
+    for c in crossing:
+        variables.setdefault((c.src, specs[c.src].passes_through(c.src_var)), set()).add(c.src_var)
+    groups = {key: RemoteGroup(key[0], key[1], tuple(sorted(v))) for key, v in sorted(variables.items())}
+    order = tuple(feedthrough_order(system))
+    parts = {}
+    for node, hosted in placement.items():
+        here = set(hosted)
+        imported = {(c.src, specs[c.src].passes_through(c.src_var)) for c in crossing if c.dst in here}
+        parts[node] = System(
+            tuple(s for s in system.instances if s.name in here),
+            tuple(c for c in system.connections if c.dst in here),
+            tuple(p for p in system.publications if p.instance in here),
+            tuple(s for s in system.subscriptions if s.instance in here),
+            tuple(r for r in system.record if r[0] in here),
+            exports=tuple(g for key, g in groups.items() if key[0] in here),
+            imports=tuple(g for key, g in groups.items() if key in imported),
+            feedthrough_order=order)
+    return parts
 
 
 def fmu_wire_names(paths: Iterable[Path]) -> dict[Path, str]:
@@ -120,7 +168,10 @@ def system_to_json(system: System, wire_names: Mapping[Path, str]) -> dict:
             "connections": [[c.src, c.src_var, c.dst, c.dst_var, c.scale, c.offset] for c in system.connections],
             "publications": [[p.node, p.instance, p.variable] for p in system.publications],
             "subscriptions": [[s.node, s.instance, [list(t) for t in s.slots]] for s in system.subscriptions],
-            "record": [list(r) for r in system.record]}
+            "record": [list(r) for r in system.record],
+            "exports": [[g.instance, g.through, list(g.variables)] for g in system.exports],
+            "imports": [[g.instance, g.through, list(g.variables)] for g in system.imports],
+            "feedthrough_order": None if system.feedthrough_order is None else list(system.feedthrough_order)}
 
 
 @dataclass(frozen=True)
@@ -185,9 +236,13 @@ class DistributedMaster:
                                                str(sample.key_expr).rsplit("/", 1)[-1], b"")))
         self._token = session.liveliness().declare_token(key(run_id, "alive", "master"))
         self._links = {n: _NodeLink(session, run_id, n, events) for n in self.placement}
+        up, down = key(run_id, "sig", "up") + "/", key(run_id, "sig", "down") + "/"
+        self._relay = session.declare_subscriber(up + "**", lambda sample: session.put(
+            down + str(sample.key_expr)[len(up):], sample.payload.to_bytes(),
+            congestion_control=zenoh.CongestionControl.BLOCK))
         # With zero delay a node waits for the emulator within a step: pump often then.
         self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
-        self._parts = {n: split_system(system, set(i)) for n, i in self.placement.items()}
+        self._parts = split_system(system, self.placement)
         self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
         global_columns = [f"{i}.{v}" for i, v in system.record]
         position = {c: j for j, c in enumerate(global_columns)}
@@ -324,7 +379,7 @@ class DistributedMaster:
             self._event(0.01)
         for link in self._links.values():
             link.close()
-        for entity in (self._liveliness, self._token):
+        for entity in (self._relay, self._liveliness, self._token):
             try:
                 entity.undeclare()
             except Exception:

@@ -9,19 +9,33 @@ One macro step k (t_k = k h, an integer counter; time is never accumulated):
   4. the other instances get their inputs (Jacobi);
   5. record the row for t_k;  6. doStep(t_k, h) on every instance.
 The master knows FMUs, connections and time; the network knows messages and links.
+A part of a System hosted in another process (a `cpf node`) also sends the outputs other
+parts need (`signals.export`: state outputs after 1, feed-through outputs right after their
+instance is read in 3) and waits for the ones it needs (`signals.fetch`) before it sets the
+inputs they feed; every part follows the whole System's feed-through order, so the waits
+never form a cycle.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Protocol
+from typing import Callable, Mapping, Protocol, Sequence
 
 from .fmu import FmuInstance, ModelInfo, load_model
-from .system import System, feedthrough_order
+from .system import RemoteGroup, System, feedthrough_order
 
 
 class Network(Protocol):
     def exchange(self, step: int, values: Mapping[str, float]) -> Mapping[str, Mapping[str, tuple[float, int]]]:
+        ...
+
+
+class Signals(Protocol):
+    """Outputs crossing between parts of a System in different processes, per step."""
+    def export(self, step: int, group: RemoteGroup, values: Sequence[float]) -> None:
+        ...
+
+    def fetch(self, step: int, group: RemoteGroup) -> Sequence[float]:
         ...
 
 
@@ -36,8 +50,11 @@ class MasterOptions:
 
 class Master:
     def __init__(self, system: System, options: MasterOptions, network: Network | None,
-                 recorder, models: Mapping[Path, ModelInfo] | None = None):
+                 recorder, models: Mapping[Path, ModelInfo] | None = None, signals: Signals | None = None):
         self.system, self.options, self.network, self.recorder = system, options, network, recorder
+        self.signals = signals
+        if (system.exports or system.imports) and signals is None:
+            raise ValueError("this System exchanges outputs with other parts: the master needs `signals`")
         self.n_steps = int(round(options.stop_time / options.step))
         if abs(self.n_steps * options.step - options.stop_time) > 1e-9 * max(1.0, options.stop_time):
             raise ValueError(f"stop_time {options.stop_time} s is not a whole number of steps of {options.step} s")
@@ -66,8 +83,9 @@ class Master:
     def _wire(self) -> None:
         sys_, inst = self.system, self.instances
         needed: dict[str, list[str]] = {name: [] for name in inst}
-        wanted = [(c.src, c.src_var) for c in sys_.connections]
+        wanted = [(c.src, c.src_var) for c in sys_.connections if c.src in inst]   # others: imported
         wanted += [(p.instance, p.variable) for p in sys_.publications] + list(sys_.record)
+        wanted += [(g.instance, v) for g in sys_.exports for v in g.variables]
         for name, var in wanted:
             if var not in needed[name]:
                 needed[name].append(var)
@@ -105,6 +123,41 @@ class Master:
         self._valid: dict[str, list[bool] | None] = {sub.instance: None for sub in sys_.subscriptions}
         self._pubs = [(p.node, (p.instance, p.variable)) for p in sys_.publications]
         self._record_keys = list(sys_.record)
+        self._wire_remote()
+
+    def _wire_remote(self) -> None:
+        """Exports after the start reads or after an instance's feed-through read; imports
+        before the inputs they feed are set (each group fetched once per step)."""
+        sys_, inst = self.system, self.instances
+        keys = lambda g: [(g.instance, v) for v in g.variables]  # noqa: E731
+        self._exports_start = [(g, keys(g)) for g in sys_.exports if not g.through]
+        self._exports_after = {g.instance: (g, keys(g)) for g in sys_.exports if g.through}
+        group_of = {(g.instance, v): g for g in sys_.imports for v in g.variables}
+        self._imports_of: dict[str, list[tuple[RemoteGroup, list[tuple[str, str]]]]] = {}
+        for c in sys_.connections:
+            if c.src in inst:
+                continue
+            group = group_of.get((c.src, c.src_var))
+            if group is None:
+                raise ValueError(f"connection {c.src}.{c.src_var} -> {c.dst}.{c.dst_var}: '{c.src}' is not "
+                                 "an instance here and no import brings its output")
+            needed = self._imports_of.setdefault(c.dst, [])
+            if all(g is not group for g, _ in needed):
+                needed.append((group, keys(group)))
+        self._fetched: dict[RemoteGroup, int] = {}
+
+    def _import(self, k: int, name: str) -> None:
+        for group, keys in self._imports_of[name]:
+            if self._fetched.get(group) != k:
+                self._cache.update(zip(keys, self.signals.fetch(k, group)))
+                self._fetched[group] = k
+                if self.options.trace:
+                    self.options.trace("import", group.instance, k)
+
+    def _export(self, k: int, group: RemoteGroup, keys: list[tuple[str, str]]) -> None:
+        self.signals.export(k, group, [self._cache[key] for key in keys])
+        if self.options.trace:
+            self.options.trace("export", group.instance, k)
 
     # -- the loop -----------------------------------------------------------------------
     def _read(self, name: str, keys: list[tuple[str, str]], getter) -> None:
@@ -126,6 +179,8 @@ class Master:
             self._read(name, names, getter)
             if trace:
                 trace("read", name, k)
+        for group, keys in self._exports_start:
+            self._export(k, group, keys)
         if self._pubs:
             delivered = self.network.exchange(k, {node: cache[key] for node, key in self._pubs})
             self.last_exchanged = k
@@ -140,7 +195,10 @@ class Master:
                     self._valid[name] = valid
                 if trace:
                     trace("receive", name, k)
+        imports_of, exports_after = self._imports_of, self._exports_after
         for name in self._ft_order:
+            if imports_of and name in imports_of:
+                self._import(k, name)
             if name in self._inputs:
                 self._set_inputs(name)
                 if trace:
@@ -149,7 +207,11 @@ class Master:
                 self._read(*self._ft_reads[name])
                 if trace:
                     trace("read", name, k)
+            if exports_after and name in exports_after:
+                self._export(k, *exports_after[name])
         for name in self._jacobi:
+            if imports_of and name in imports_of:
+                self._import(k, name)
             self._set_inputs(name)
             if trace:
                 trace("set", name, k)

@@ -12,6 +12,7 @@ import json
 import queue
 import struct
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -26,9 +27,9 @@ from network.emulator import Port
 from network.schedule import SendSchedule
 from network.zenoh_config import peer_config
 
-from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key
+from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key, signal_key
 from .master import Master, MasterOptions
-from .system import Connection, InstanceSpec, Publication, Subscription, System
+from .system import Connection, InstanceSpec, Publication, RemoteGroup, Subscription, System
 
 
 class _Ports:
@@ -61,7 +62,53 @@ def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
         tuple(Connection(*c) for c in spec["connections"]),
         tuple(Publication(*p) for p in spec["publications"]),
         tuple(Subscription(s[0], s[1], tuple(tuple(t) for t in s[2])) for s in spec["subscriptions"]),
-        tuple(tuple(r) for r in spec["record"]))
+        tuple(tuple(r) for r in spec["record"]),
+        exports=tuple(RemoteGroup(i, t, tuple(v)) for i, t, v in spec["exports"]),
+        imports=tuple(RemoteGroup(i, t, tuple(v)) for i, t, v in spec["imports"]),
+        feedthrough_order=None if spec["feedthrough_order"] is None else tuple(spec["feedthrough_order"]))
+
+
+class _Signals:
+    """Outputs crossing between nodes: exports go up to the master, which relays them down
+    to every node that imports them (cosim/distributed.py); a fetch waits for its step."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float):
+        self.timeout = timeout
+        self._got: dict[tuple[RemoteGroup, int], tuple[float, ...]] = {}
+        self._arrived = threading.Condition()
+        self._entities = []
+        for group in system.exports:
+            self._entities.append(session.declare_publisher(
+                signal_key(run_id, "up", group), congestion_control=zenoh.CongestionControl.BLOCK))
+        self._pubs = dict(zip(system.exports, self._entities))
+        for group in system.imports:
+            self._entities.append(session.declare_subscriber(
+                signal_key(run_id, "down", group), lambda sample, g=group: self._arrive(g, sample)))
+
+    def _arrive(self, group: RemoteGroup, sample) -> None:
+        data = sample.payload.to_bytes()
+        (step,) = CMD.unpack_from(data)
+        with self._arrived:
+            self._got[group, step] = struct.unpack_from(f"<{len(group.variables)}d", data, CMD.size)
+            self._arrived.notify_all()
+
+    def export(self, step: int, group: RemoteGroup, values) -> None:
+        self._pubs[group].put(CMD.pack(step) + struct.pack(f"<{len(values)}d", *values))
+
+    def fetch(self, step: int, group: RemoteGroup):
+        with self._arrived:
+            if not self._arrived.wait_for(lambda: (group, step) in self._got, self.timeout):
+                raise TimeoutError(f"no {group.instance} outputs ({', '.join(group.variables)}) of step {step} "
+                                   f"from the node hosting it within {self.timeout} s")
+            return self._got.pop((group, step))
+
+    def close(self) -> None:
+        for entity in reversed(self._entities):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+
 
 
 def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str, build_dir: Path,
@@ -92,6 +139,7 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
             handler=lambda s: events.put(("gone", b"") if s.kind == zenoh.SampleKind.DELETE else ("alive", b"")))
         token = session.liveliness().declare_token(key(run_id, "alive", name))
         master = None
+        signals = None
         ports: dict[str, Port] = {}
 
         def next_event(kinds: tuple[str, ...], what: str):
@@ -123,7 +171,9 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                     port.handshake(timeout=wait)
                 options = MasterOptions(step=spec["step"], stop_time=spec["stop_time"],
                                         extract_dir=Path(build_dir) / "extracted", progress=False)
-                master = Master(system, options, _Ports(ports, spec["step_timeout"]), _LastRow())
+                if system.exports or system.imports:
+                    signals = _Signals(session, run_id, system, spec["step_timeout"])
+                master = Master(system, options, _Ports(ports, spec["step_timeout"]), _LastRow(), signals=signals)
                 master.setup()
             except Exception as exc:
                 ready.put(f"{type(exc).__name__}: {exc}".encode())
@@ -148,6 +198,8 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
         finally:
             if master is not None:
                 master.close()
+            if signals is not None:
+                signals.close()
             for port in ports.values():
                 port.close()
             for entity in (token, master_alive, setup_sub, cmd_sub, reply, ready):

@@ -119,18 +119,16 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     from network.emulator import Emulator
     from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
-    from .distributed import (DistributedMaster, DistributedOptions, load_deployment, placement_round_robin,
-                              reap, spawn_nodes)
-    from .scenario import coordination_instance, vehicle_instance
+    from .distributed import (DistributedMaster, DistributedOptions, load_deployment, place_instances,
+                              placement_round_robin, reap, spawn_nodes)
+    from .scenario import instances_of_vehicles
 
     dist = options.distributed
     endpoint = dist.listen or loopback_endpoint(free_tcp_port())
-    vehicles = (load_deployment(dist.deployment, list(scn.vehicles)) if dist.deployment is not None
+    of_vehicle = instances_of_vehicles(scn)
+    vehicles = (load_deployment(dist.deployment, of_vehicle) if dist.deployment is not None
                 else placement_round_robin(list(scn.vehicles), dist.nodes))
-    def instances_of(v: str) -> list[str]:  # a vehicle's FMUs stay on one node
-        return [v, coordination_instance(v)] + ([vehicle_instance(v)] if v in scn.split else [])
-
-    placement = {node: [i for v in vs for i in instances_of(v)] for node, vs in vehicles.items()}
+    placement = place_instances(vehicles, of_vehicle)
     procs = []
     if dist.zenoh_config is not None:
         config = zenoh.Config.from_file(str(dist.zenoh_config))
@@ -146,6 +144,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         driver.current = dmaster
         _write_meta(meta, out, run_id, endpoint)
         meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
+        meta["instances"] = placement
         meta["window"] = max(1, min(dist.window, scn.plan.min_delay_steps))
         (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         try:
@@ -233,8 +232,15 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     used = {Path(spec.fmu) for spec in system.instances}
     _warn_if_cold([m for m in models_by_name.values() if m.path in used])
     if options.distributed is not None and options.distributed.deployment is not None:
-        from .distributed import load_deployment
-        load_deployment(options.distributed.deployment, list(scn.vehicles))  # bad input: before the run
+        from .distributed import load_deployment, place_instances, split_system
+        from .scenario import instances_of_vehicles
+        of_vehicle = instances_of_vehicles(scn)   # bad input: before the run
+        deployment = options.distributed.deployment
+        placement = place_instances(load_deployment(deployment, of_vehicle), of_vehicle)
+        try:
+            split_system(system, placement)
+        except ValueError as exc:
+            raise ValueError(f"{deployment}: {exc}") from None
 
     out = Path(options.out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -294,6 +294,12 @@ def coordination_instance(vehicle: str) -> str:
     return f"{vehicle}_coord"
 
 
+def instances_of_vehicles(scn: "Scenario") -> dict[str, list[str]]:
+    """Each vehicle's FMU instances: AUV or path follower, coordination, vehicle dynamics."""
+    return {v: [v, coordination_instance(v)] + ([vehicle_instance(v)] if v in scn.split else [])
+            for v in scn.vehicles}
+
+
 def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path,
                  path_follower_fmu: Path | None = None) -> System:
     """Each vehicle: an AUV FMU (with its PF controller) and a coordination FMU;

@@ -52,12 +52,28 @@ class Subscription:
 
 
 @dataclass(frozen=True)
+class RemoteGroup:
+    """Outputs of `instance` that one part of a System sends to (exports) or takes from
+    (imports) another part in another process, one message per step: its state outputs
+    (`through` False, known at the start of a step) or its feed-through outputs (`through`
+    True, known once its inputs of the step are set)."""
+    instance: str
+    through: bool
+    variables: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class System:
     instances: tuple[InstanceSpec, ...]
-    connections: tuple[Connection, ...] = ()
+    connections: tuple[Connection, ...] = ()   # a part's may come from instances elsewhere
     publications: tuple[Publication, ...] = ()
     subscriptions: tuple[Subscription, ...] = ()
     record: tuple[tuple[str, str], ...] = ()
+    # A part of a larger System (cosim.distributed.split_system): what crosses to other parts,
+    # and the whole System's feed-through order, which every part follows.
+    exports: tuple[RemoteGroup, ...] = ()
+    imports: tuple[RemoteGroup, ...] = ()
+    feedthrough_order: tuple[str, ...] | None = None
 
     def instance(self, name: str) -> InstanceSpec:
         for spec in self.instances:
@@ -67,7 +83,11 @@ class System:
 
 
 def feedthrough_order(system: System) -> list[str]:
-    """Feed-through instances, sources first (Gauss-Seidel); an algebraic loop is an error."""
+    """Feed-through instances, sources first (Gauss-Seidel); an algebraic loop is an error.
+    A part of a System follows the whole one's order (its own instances of it)."""
+    if system.feedthrough_order is not None:
+        local = {s.name for s in system.instances if s.feedthrough}
+        return [name for name in system.feedthrough_order if name in local]
     specs = {s.name: s for s in system.instances}
     ft = {s.name for s in system.instances if s.feedthrough}
     deps = {name: {c.src for c in system.connections

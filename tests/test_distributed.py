@@ -184,7 +184,9 @@ def test_deployment_file_places_vehicles(cpf, tmp_path):
 
 
 @pytest.mark.parametrize("text, words", [
-    ('[nodes]\nnode1 = ["auv1", "auv9"]\n', "unknown vehicle 'auv9'"),
+    ('[nodes]\nnode1 = ["auv1", "auv9"]\n', "unknown vehicle or FMU instance 'auv9'"),
+    ('[nodes]\nnode1 = ["auv1", "auv2", "auv3"]\nnode2 = ["auv2_coord"]\n',
+     "auv2 (sends auv2's gamma) and auv2_coord (receives auv2's messages) must be on one node"),
     ('[nodes]\nnode1 = ["auv1", "auv2"]\nnode2 = ["auv2", "auv3"]\n', "'auv2' is already on node 'node1'"),
     ('[nodes]\nnode1 = ["auv1"]\n', "auv2, auv3 are on no node"),
     ('[node]\nnode1 = ["auv1"]\n', "unknown key(s) node"),
@@ -253,6 +255,23 @@ def test_two_vehicle_fmus_with_one_file_name(cpf, build_dir, fmu_paths, tmp_path
     dist = cpf(*args, "--distributed", "--spawn-local", "3", out=tmp_path / "dist")
     assert local.returncode == 0 and dist.returncode == 0, dist.stderr
     assert (dist.out / "results.csv").read_bytes() == (local.out / "results.csv").read_bytes()
+
+
+def test_vehicle_fmu_on_a_node_of_its_own(cpf, tmp_path):
+    """A licence-bound vehicle FMU alone on its host: the C vehicle of auv3 on node
+    'licence_host', its path follower and coordination on node2.  The contract signals cross
+    between the two nodes every step (relayed by the master): same numbers as in one process."""
+    deploy = tmp_path / "deploy.toml"
+    deploy.write_text('[nodes]\nnode1 = ["auv1", "auv2"]\nnode2 = ["auv3"]\nlicence_host = ["auv3_vehicle"]\n')
+    args = ("run", "scenarios/mixed-fleet.toml", "--no-plots", "--set", "run.stop_time=10")
+    local = cpf(*args, out=tmp_path / "local")
+    dist = cpf(*args, "--distributed", "--spawn-local", "--deployment", str(deploy), out=tmp_path / "dist")
+    assert local.returncode == 0 and dist.returncode == 0, dist.stderr
+    for name in ("results.csv", "network.csv"):
+        assert (dist.out / name).read_bytes() == (local.out / name).read_bytes(), name
+    assert json.loads((dist.out / "run.json").read_text())["instances"] == {
+        "node1": ["auv1", "auv1_coord", "auv2", "auv2_coord"], "node2": ["auv3", "auv3_coord"],
+        "licence_host": ["auv3_vehicle"]}
 
 
 RACE = """

@@ -249,3 +249,69 @@ def test_model_mismatch_grows_the_error_ball_but_it_stays_bounded(runs):
     # ~ 0 gives e ~ M (delta + ...) / k_e), so it scales with the model mass (x 1.2007 measured);
     # the un-cancelled damping adds < 1 mm at 0.1 m/s.
     assert e_off.mean() / e_matched.mean() == pytest.approx(1.2, rel=0.01)
+
+
+class _QueueSignals:
+    """The Signals of two parts in two threads of this process (cpf node uses Zenoh)."""
+
+    def __init__(self):
+        import queue
+        self._queues: dict = {}
+        self._make = queue.Queue
+
+    def _queue(self, group):
+        return self._queues.setdefault(group, self._make())
+
+    def export(self, step, group, values):
+        self._queue(group).put((step, list(values)))
+
+    def fetch(self, step, group):
+        got_step, values = self._queue(group).get(timeout=10.0)
+        assert got_step == step
+        return values
+
+
+def test_vehicle_and_follower_in_two_parts_equal_the_whole(env):
+    """The vehicle FMU in one part, its path follower in another (as on two `cpf node`s, e.g.
+    a licence-bound vehicle on its own host): the parts exchange the contract signals each step
+    and give the whole System's numbers exactly.  The vehicle's state outputs go out before the
+    follower needs them; the forces come back before the vehicle's inputs are set."""
+    import threading
+
+    from cosim.distributed import split_system as split_parts
+    fmus, models, extract = env
+    h, stop = 0.02, 10.0
+    whole = split_system(fmus, auv1_parameters())
+    expected = run(whole, h, stop, models, extract)
+    parts = split_parts(whole, {"a": ["vehicle"], "b": ["pf"]})
+    assert [g.instance for g in parts["a"].exports] == ["vehicle"] and not parts["a"].exports[0].through
+    assert [(g.instance, g.through) for g in parts["b"].exports] == [("pf", True)]
+    signals, rows, events, errors = _QueueSignals(), {}, {"a": [], "b": []}, []
+
+    def host(name):
+        rows[name] = _Rows()
+        options = MasterOptions(step=h, stop_time=stop, extract_dir=extract, progress=False,
+                                trace=lambda e, i, k: events[name].append((e, i)) if k == 3 else None)
+        master = Master(parts[name], options, None, rows[name], models, signals=signals)
+        try:
+            master.setup()
+            master.run()
+        except BaseException as exc:  # reported by the main thread
+            errors.append(exc)
+        finally:
+            master.close()
+
+    threads = [threading.Thread(target=host, args=(n,)) for n in ("a", "b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors, errors
+    assert events["a"] == [("read", "vehicle"), ("export", "vehicle"), ("import", "pf"), ("set", "vehicle"),
+                           ("step", "vehicle")]
+    assert events["b"] == [("import", "vehicle"), ("set", "pf"), ("read", "pf"), ("export", "pf"), ("step", "pf")]
+    a, b = np.array(rows["a"].rows), np.array(rows["b"].rows)
+    for j, (inst, var) in enumerate(parts["a"].record):
+        assert np.array_equal(a[:, j + 1], expected[f"{inst}.{var}"]), var
+    for j, (inst, var) in enumerate(parts["b"].record):
+        assert np.array_equal(b[:, j + 1], expected[f"{inst}.{var}"]), var
