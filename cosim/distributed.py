@@ -315,8 +315,9 @@ class DistributedMaster:
         """Command up to `window` steps ahead and record each step once every node answered it.
 
         Nodes are coupled only through the emulator, whose watermark holds a node back until
-        every delivery due at its step is published; so a node that runs ahead computes the
-        same numbers, and overlapping the round trips with the nodes' work is safe.  The window
+        every delivery due at its step is published, and through outputs crossing nodes, which
+        a node waits for by step; so a node that runs ahead computes the same numbers, and
+        overlapping the round trips with the nodes' work is safe.  The window
         is capped at the network's minimum delay: within it a node never waits for the
         emulator (with zero delay every step waits for all, as in strict lockstep)."""
         h, width, n = self.options.step, len(self.recorder.columns), self.n_steps
