@@ -177,7 +177,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--distributed", action="store_true", help="host the FMUs in `cpf node` processes")
     r.add_argument("--spawn-local", type=int, nargs="?", const=-1, default=None, metavar="N",
                    help="start the nodes on this machine (N of them, or those of --deployment)")
-    r.add_argument("--deployment", type=Path, help="TOML file: [nodes] node1 = [\"auv1\"], ... (default: round-robin)")
+    r.add_argument("--deployment", type=Path,
+                   help='TOML file: [nodes] node1 = ["auv1", "auv2_vehicle"], ...: the vehicles or FMU '
+                        "instances of each node (default: round-robin by vehicle)")
     r.add_argument("--nodes", type=int, default=0, metavar="N",
                    help="wait for N nodes named node1..nodeN started by hand (see `cpf node`)")
     r.add_argument("--listen", help="master endpoint for nodes, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:<free>)")
