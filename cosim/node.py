@@ -76,6 +76,7 @@ class _Signals:
         self.timeout = timeout
         self._got: dict[tuple[RemoteGroup, int], tuple[float, ...]] = {}
         self._arrived = threading.Condition()
+        self._abort: str | None = None
         self._entities = []
         for group in system.exports:
             self._entities.append(session.declare_publisher(
@@ -97,10 +98,18 @@ class _Signals:
 
     def fetch(self, step: int, group: RemoteGroup):
         with self._arrived:
-            if not self._arrived.wait_for(lambda: (group, step) in self._got, self.timeout):
+            if not self._arrived.wait_for(lambda: (group, step) in self._got or self._abort, self.timeout):
                 raise TimeoutError(f"no {group.instance} outputs ({', '.join(group.variables)}) of step {step} "
                                    f"from the node hosting it within {self.timeout} s")
+            if self._abort:
+                raise RuntimeError(f"waiting for {group.instance} outputs of step {step}: {self._abort}")
             return self._got.pop((group, step))
+
+    def abort(self, reason: str) -> None:
+        """Wake a waiting fetch (from a Zenoh callback: the master is gone)."""
+        with self._arrived:
+            self._abort = reason
+            self._arrived.notify_all()
 
     def close(self) -> None:
         for entity in reversed(self._entities):
@@ -134,12 +143,18 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
         cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: events.put(("cmd", s.payload.to_bytes())))
         reply = session.declare_publisher(base + "/reply", congestion_control=zenoh.CongestionControl.BLOCK)
         ready = session.declare_publisher(base + "/ready", congestion_control=zenoh.CongestionControl.BLOCK)
+        signals = None
+
+        def on_master(sample) -> None:
+            gone = sample.kind == zenoh.SampleKind.DELETE
+            events.put(("gone", b"") if gone else ("alive", b""))
+            if gone and signals is not None:   # a step may be waiting for another node
+                signals.abort("the master is gone")
+
         master_alive = session.liveliness().declare_subscriber(
-            key(run_id, "alive", "master"), history=True,
-            handler=lambda s: events.put(("gone", b"") if s.kind == zenoh.SampleKind.DELETE else ("alive", b"")))
+            key(run_id, "alive", "master"), history=True, handler=on_master)
         token = session.liveliness().declare_token(key(run_id, "alive", name))
         master = None
-        signals = None
         ports: dict[str, Port] = {}
 
         def next_event(kinds: tuple[str, ...], what: str):

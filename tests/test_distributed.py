@@ -274,6 +274,38 @@ def test_vehicle_fmu_on_a_node_of_its_own(cpf, tmp_path):
         "licence_host": ["auv3_vehicle"]}
 
 
+def test_vehicle_node_killed_while_another_node_waits_for_it(build_dir, tmp_path):
+    """node2's path follower waits each step for the forces' counterpart, the vehicle states
+    from 'licence_host': SIGKILL that node and the master names it, keeps the rows, and node2,
+    blocked in that wait, leaves as soon as the master is gone."""
+    deploy = tmp_path / "deploy.toml"
+    deploy.write_text('[nodes]\nnode1 = ["auv1", "auv2"]\nnode2 = ["auv3"]\nlicence_host = ["auv3_vehicle"]\n')
+    run_id = f"fault-{uuid.uuid4().hex[:8]}"
+    endpoint = f"tcp/127.0.0.1:{__import__('network.zenoh_config', fromlist=['x']).free_tcp_port()}"
+    out = tmp_path / "out"
+    master = _popen(_cli(build_dir, "run", "scenarios/mixed-fleet.toml", "--out", str(out), "--no-progress",
+                         "--no-plots", "--distributed", "--deployment", str(deploy), "--listen", endpoint,
+                         "--run-id", run_id))
+    nodes = [_popen(_cli(build_dir, "node", "--connect", endpoint, "--run-id", run_id, "--name", name,
+                         "--wait", "10")) for name in ("node1", "node2", "licence_host")]
+    try:
+        _wait_rows(out / "results.csv", 300)
+        nodes[2].send_signal(signal.SIGKILL)
+        killed_at = time.monotonic()
+        _, err = master.communicate(timeout=60)
+        assert time.monotonic() - killed_at < 15
+        assert master.returncode == 1 and "node 'licence_host' is gone" in err
+        assert _rows(out / "results.csv") >= 300
+        _no_stray(nodes[:2])
+        waiting = nodes[1].stderr.read()
+        assert "the master is gone" in waiting and "within" not in waiting, waiting   # not its own timeout
+    finally:
+        for proc in [master, *nodes]:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+
+
 RACE = """
 import sys, threading
 from pathlib import Path
