@@ -66,10 +66,8 @@ import zenoh  # noqa: E402
 
 from cosim.recorder import NetworkLog  # noqa: E402
 from cosim.run import RunOptions, run_scenario  # noqa: E402
-from network.emulator import (Emulator, InProcessNetwork, MessageRecord, Port,  # noqa: E402
-                              connect_all)
+from network.emulator import (InProcessNetwork, MessageRecord)
 from network.schedule import plan_from_config  # noqa: E402
-from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config  # noqa: E402
 
 TARGET_SHARE = 0.20     # network time / whole co-simulation wall time
 STEP = 0.1              # s, communication step of both parts
@@ -563,7 +561,6 @@ def main() -> None:
 
         def best(kind):
             return min(c["runs"][kind], key=lambda x: x["wall_s"])
-        bn = best("network")
         rows += [(f"2. {c['vehicles']} vehicles ({c['fmus']} FMUs), {c['stop_time_s']:g} s = {c['steps']} steps, "
                   f"best of {c['repeat']}", "")]
         for kind, label in (("network", "with network"), ("empty_topology", "empty topology"),

@@ -33,11 +33,11 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import zenoh
 
-from network.emulator import Emulator, NetworkTimeout
+from network.emulator import Emulator
 from network.schedule import NetworkPlan
 
 from .system import RemoteGroup, System, feedthrough_order

@@ -13,7 +13,6 @@ import queue
 import struct
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import Mapping, Sequence
 

@@ -14,7 +14,6 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
     import numba  # noqa: F401

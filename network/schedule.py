@@ -862,7 +862,7 @@ def _outage(value: Any, step: float, path: str) -> LinkSchedule:
     phase = _number(table.get("phase", 0.0), f"{path}.phase")
     period_steps = _steps(period, step, f"{path}.period", "period")
     down_steps = _steps(
-        fraction * period, step, f"{path}.fraction_down", f"down time fraction_down*period ="
+        fraction * period, step, f"{path}.fraction_down", "down time fraction_down*period ="
     )
     phase_steps = _steps(phase, step, f"{path}.phase", "phase")
     if down_steps == 0:

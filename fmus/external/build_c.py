@@ -28,7 +28,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
-from xml.sax.saxutils import escape, quoteattr
+from xml.sax.saxutils import quoteattr
 
 HERE = Path(__file__).resolve().parent
 C_SOURCE = HERE / "cvehicle" / "cvehicle.c"
