@@ -307,13 +307,13 @@ def test_vehicle_node_killed_while_another_node_waits_for_it(build_dir, tmp_path
 
 
 RACE = """
-import sys, threading
+import sys, time
 from pathlib import Path
 from cosim.distributed import fmu_cache_path
 from cosim.fmu import load_model
 fmu, root, go = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
 while not go.exists():
-    pass
+    time.sleep(0.0005)
 cached = fmu_cache_path(root, fmu.name, fmu.read_bytes())
 print(cached.read_bytes() == fmu.read_bytes(), load_model(cached, root / "unzipped").unzip_dir)
 """
