@@ -5,7 +5,11 @@ in-process run) and the per-step overhead of distributed stepping, with the mast
 --window steps ahead (default 32) and, as a baseline in the same run, waiting for every step.
 FMUs are built and the numba cache warmed first, so no run pays for compilation.
 
-    .venv/bin/python benchmarks/distributed.py [--repeat 2] [--stop-time 1200] [--build-dir DIR]
+A second part runs a --fleet (30) vehicle ring (benchmarks/fleet.py, 100 s) in one process and
+on --fleet-nodes (2) nodes: a large fleet spreads over the cores, with the same numbers.
+
+    .venv/bin/python benchmarks/distributed.py [--repeat 2] [--stop-time 1200] [--fleet 30]
+                                               [--build-dir DIR]
 """
 from __future__ import annotations
 
@@ -21,8 +25,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(build_dir: Path, out: Path, stop_time: float, *extra: str) -> tuple[float, dict]:
-    cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", "scenarios/paper-fig5.toml",
+def run(build_dir: Path, out: Path, stop_time: float, *extra: str,
+        scenario: str = "scenarios/paper-fig5.toml") -> tuple[float, dict]:
+    cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", scenario,
            "--out", str(out), "--no-progress", "--no-plots", "--set", f"run.stop_time={stop_time}", *extra]
     started = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
@@ -37,6 +42,9 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--stop-time", type=float, default=1200.0)
     p.add_argument("--window", type=int, default=32, help="cpf run --window of the distributed run")
+    p.add_argument("--fleet", type=int, default=30, help="vehicles of the large-fleet part (0: skip it)")
+    p.add_argument("--fleet-stop-time", type=float, default=100.0)
+    p.add_argument("--fleet-nodes", type=int, default=2)
     p.add_argument("--build-dir", type=Path, default=Path(os.environ.get("CPF_BUILD_DIR", ROOT / "build")))
     args = p.parse_args()
     with tempfile.TemporaryDirectory(prefix="cpf_bench_") as tmp:
@@ -68,6 +76,30 @@ def main() -> None:
         print(f"  ratio distributed / in-process          {ratio:7.2f}   target < 3: {'PASS' if ratio < 3 else 'FAIL'}")
         print(f"  same, --window 1 (wait for every step)  {best_strict:7.2f} s  ratio {best_strict / best_local:.2f}")
         print("  (wall times are the runs' own, from FMU set-up to the last step; node start-up included)")
+        if args.fleet:
+            fleet(args, tmp)
+
+
+def fleet(args, tmp: Path) -> None:
+    """More cores for a large fleet: the ring of benchmarks/fleet.py in one process and on 2 nodes."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from fleet import fleet_toml
+    scenario = tmp / f"fleet-{args.fleet}.toml"
+    scenario.write_text(fleet_toml(args.fleet, args.fleet_stop_time, empty=False))
+    kw = {"scenario": str(scenario)}
+    run(args.build_dir, tmp / "fleet-warm", 1.0, **kw)
+    local, dist = [], []
+    for i in range(args.repeat):
+        local.append(run(args.build_dir, tmp / f"fl{i}", args.fleet_stop_time, **kw)[1]["wall_time"])
+        dist.append(run(args.build_dir, tmp / f"fd{i}", args.fleet_stop_time, "--distributed", "--spawn-local",
+                        str(args.fleet_nodes), **kw)[1]["wall_time"])
+        same = (tmp / f"fl{i}" / "results.csv").read_bytes() == (tmp / f"fd{i}" / "results.csv").read_bytes()
+        print(f"fleet repeat {i + 1}: in-process {local[-1]:.2f} s, {args.fleet_nodes} nodes {dist[-1]:.2f} s; "
+              f"results identical: {same}")
+    print(f"\n{args.fleet}-vehicle ring, {args.fleet_stop_time:g} s simulated, {os.cpu_count()} cores")
+    print(f"  in-process (1 process)                  {min(local):7.2f} s")
+    print(f"  distributed over {args.fleet_nodes} nodes                {min(dist):7.2f} s   "
+          f"speed-up {min(local) / min(dist):.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,32 @@
+"""The n-vehicle ring fleet the benchmarks run (generated: n is a benchmark option)."""
+from __future__ import annotations
+
+
+def fleet_toml(n: int, stop_time: float, empty: bool, step: float = 0.1) -> str:
+    """n AUVs like scenarios/fleet-ring-8.toml: stacked helices 3 m apart, ring, law 6.9, delay 2 s,
+    each link down half of every 20 s, phases staggered over the period (multiples of h)."""
+    if n < 3:
+        raise ValueError(f"a ring needs at least 3 vehicles, got {n}")
+    names = [f"auv{i + 1}" for i in range(n)]
+    edges = [(names[i], names[(i + 1) % n]) for i in range(n)]
+    lines = ["[run]", f'name = "fleet-ring-{n}{"-nonet" if empty else ""}"', f"stop_time = {stop_time!r}",
+             f"step = {step!r}", "transient = 50.0", "",
+             "[coordination]", 'law = "6.9"', "k = 0.1", "v_L = 0.5", "", "[network]"]
+    if empty:
+        lines.append("topology = []")
+    else:
+        lines.append("topology = [" + ", ".join(f'["{a}", "{b}"]' for a, b in edges) + "]")
+    lines += ["delay = 2.0", 'gate = "receive"', ""]
+    if not empty:
+        for i, (a, b) in enumerate(edges):
+            phase = round(i * 20.0 / len(edges) / step) * step
+            lines += ["[[network.links]]", f'between = ["{a}", "{b}"]',
+                      f"outage = {{ period = 20.0, fraction_down = 0.5, phase = {round(phase, 6)!r} }}", ""]
+    lines += ["[vehicle_defaults]", "pf_type = 2", "internal_step = 0.05", "c1 = 20.0", "c2 = 0.05",
+              "T = 400.0", "phi_d = -2.356194490192345", ""]
+    for i, v in enumerate(names):
+        z0 = -12.0 + 3.0 * i
+        j = i % 8  # the initial offsets of fleet-ring-8, repeated
+        lines += [f"[vehicles.{v}]", f"z0 = {z0!r}", f"init_x = {5.0 + 0.5 * j!r}",
+                  f"init_y = {-8.0 - 2.0 * j!r}", f"init_z = {z0 + 4.0!r}", ""]
+    return "\n".join(lines)
