@@ -9,6 +9,7 @@ import json
 import os
 import secrets
 import signal
+import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -149,6 +150,11 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         try:
             if dist.spawn_local:
                 procs = spawn_nodes(list(placement), endpoint, run_id, options.build_dir, dist.zenoh_config)
+            else:   # the user starts them: say how
+                where = endpoint.replace("0.0.0.0", "<this host>").replace("[::]", "<this host>")
+                print(f"cpf run: waiting up to {dist.join_timeout:g} s for node(s) {', '.join(placement)} of run "
+                      f"'{run_id}'; start each with: cpf node --connect {where} --run-id {run_id} --name NODE",
+                      file=sys.stderr, flush=True)
             with _stop_on_sigint(dmaster):
                 dmaster.join()
                 try:

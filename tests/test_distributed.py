@@ -113,6 +113,7 @@ def test_master_with_a_node_missing(build_dir, tmp_path):
     master, nodes = _start(build_dir, tmp_path, 2, node_names=["node1"], extra=("--join-timeout", "3"))
     out, err = master.communicate(timeout=60)
     assert master.returncode == 1 and "node(s) node2 did not join" in err
+    assert "start each with: cpf node --connect tcp/127.0.0.1:" in err   # the master says how
     assert json.loads((tmp_path / "summary.json").read_text())["status"] == "failed"
     _no_stray(nodes)
 
