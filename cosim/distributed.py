@@ -223,6 +223,8 @@ class DistributedMaster:
         self.freshness_steps = freshness_steps
         self._wire_names = fmu_wire_names(s.fmu for s in system.instances)
         self.n_steps = int(round(options.stop_time / options.step))
+        # Steps commanded ahead: capped at the minimum delay (see _run).
+        self.window = max(1, min(options.window, plan.min_delay_steps))
         self.steps_done = 0
         self.last_exchanged = -1
         self._stop_requested = False
@@ -320,8 +322,7 @@ class DistributedMaster:
         overlapping the round trips with the nodes' work is safe.  The window
         is capped at the network's minimum delay: within it a node never waits for the
         emulator (with zero delay every step waits for all, as in strict lockstep)."""
-        h, width, n = self.options.step, len(self.recorder.columns), self.n_steps
-        window = max(1, min(self.options.window, self.plan.min_delay_steps))
+        h, width, n, window = self.options.step, len(self.recorder.columns), self.n_steps, self.window
         rows: dict[int, list[float]] = {}
         pending: dict[int, set[str]] = {}
         expect = {name: 0 for name in self._links}   # each node answers its steps in order

@@ -44,7 +44,7 @@ class DistributedRun:
     step_timeout: float = 10.0                # s a node may take for one step
     join_timeout: float = 60.0                # s to wait for every node
     zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
-    deployment: Path | None = None            # node -> vehicles file; default round-robin
+    deployment: Path | None = None            # node -> vehicles / instances file; default round-robin
     window: int = 32                          # steps commanded ahead (1 = wait for every step)
 
 
@@ -119,16 +119,11 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     from network.emulator import Emulator
     from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
-    from .distributed import (DistributedMaster, DistributedOptions, load_deployment, place_instances,
-                              placement_round_robin, reap, spawn_nodes)
-    from .scenario import instances_of_vehicles
+    from .distributed import DistributedMaster, DistributedOptions, reap, spawn_nodes
 
     dist = options.distributed
     endpoint = dist.listen or loopback_endpoint(free_tcp_port())
-    of_vehicle = instances_of_vehicles(scn)
-    vehicles = (load_deployment(dist.deployment, of_vehicle) if dist.deployment is not None
-                else placement_round_robin(list(scn.vehicles), dist.nodes))
-    placement = place_instances(vehicles, of_vehicle)
+    vehicles, placement = _placement(scn, dist)
     procs = []
     if dist.zenoh_config is not None:
         config = zenoh.Config.from_file(str(dist.zenoh_config))
@@ -145,7 +140,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
         _write_meta(meta, out, run_id, endpoint)
         meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
         meta["instances"] = placement
-        meta["window"] = max(1, min(dist.window, scn.plan.min_delay_steps))
+        meta["window"] = dmaster.window
         (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         try:
             if dist.spawn_local:
@@ -168,6 +163,16 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
             dmaster.close()
             emulator.close()
             reap(procs)
+
+
+def _placement(scn, dist: DistributedRun) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+    """(what each node hosts as the deployment names it, the FMU instances of each node)."""
+    from .distributed import load_deployment, place_instances, placement_round_robin
+    from .scenario import instances_of_vehicles
+    of_vehicle = instances_of_vehicles(scn)
+    entries = (load_deployment(dist.deployment, of_vehicle) if dist.deployment is not None
+               else placement_round_robin(list(scn.vehicles), dist.nodes))
+    return entries, place_instances(entries, of_vehicle)
 
 
 def _initial_position(sv, extract_dir: Path) -> dict[str, float]:
@@ -237,15 +242,12 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     used = {Path(spec.fmu) for spec in system.instances}
     _warn_if_cold([m for m in models_by_name.values() if m.path in used])
     if options.distributed is not None and options.distributed.deployment is not None:
-        from .distributed import load_deployment, place_instances, split_system
-        from .scenario import instances_of_vehicles
-        of_vehicle = instances_of_vehicles(scn)   # bad input: before the run
-        deployment = options.distributed.deployment
-        placement = place_instances(load_deployment(deployment, of_vehicle), of_vehicle)
-        try:
-            split_system(system, placement)
+        from .distributed import split_system
+        try:   # bad input: before the run
+            split_system(system, _placement(scn, options.distributed)[1])
         except ValueError as exc:
-            raise ValueError(f"{deployment}: {exc}") from None
+            deployment = str(options.distributed.deployment)
+            raise ValueError(str(exc) if str(exc).startswith(deployment) else f"{deployment}: {exc}") from None
 
     out = Path(options.out_dir)
     out.mkdir(parents=True, exist_ok=True)
