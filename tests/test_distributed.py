@@ -213,6 +213,55 @@ def test_zenoh_config_file_is_passed_through(cpf, tmp_path):
     assert failed.returncode == 1 and "teleport" in failed.stderr
 
 
+def _tls_files(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """A throw-away CA and a certificate for 127.0.0.1 signed by it (openssl)."""
+    def ssl(*args: str) -> None:
+        proc = subprocess.run(["openssl", *args], cwd=tmp_path, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "2",
+        "-subj", "/CN=cpf-test-ca")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "key.pem", "-out", "host.csr", "-subj", "/CN=localhost")
+    (tmp_path / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
+    ssl("x509", "-req", "-in", "host.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out",
+        "cert.pem", "-days", "2", "-extfile", "ext.cnf")
+    return tmp_path / "ca.pem", tmp_path / "key.pem", tmp_path / "cert.pem"
+
+
+def _zenoh_tls_config(path: Path, ca: Path | None, key: Path | None = None, cert: Path | None = None) -> Path:
+    tls = {"root_ca_certificate": ca, "listen_private_key": key, "listen_certificate": cert}
+    tls_text = ", ".join(f'{k}: "{v}"' for k, v in tls.items() if v is not None)
+    path.write_text('{ mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }, '
+                    f"transport: {{ link: {{ tls: {{ {tls_text} }} }} }} }}")
+    return path
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl to make a test CA")
+def test_run_over_tls_with_a_zenoh_config_file(cpf, build_dir, tmp_path):
+    """Master and nodes on a tls/ endpoint with certificates from --zenoh-config: the same numbers
+    as in one process; a node that trusts another CA cannot join."""
+    ca, key, cert = _tls_files(tmp_path)
+    config = _zenoh_tls_config(tmp_path / "tls.json5", ca, key, cert)
+    free_port = __import__("network.zenoh_config", fromlist=["free_tcp_port"]).free_tcp_port
+    args = ("run", SCENARIO, "--no-plots", "--set", "run.stop_time=20")
+    local = cpf(*args, out=tmp_path / "local")
+    tls = cpf(*args, "--distributed", "--spawn-local", "2", "--zenoh-config", str(config),
+              "--listen", f"tls/127.0.0.1:{free_port()}", out=tmp_path / "tls")
+    assert local.returncode == 0 and tls.returncode == 0, tls.stderr
+    assert (tls.out / "results.csv").read_bytes() == (local.out / "results.csv").read_bytes()
+
+    (tmp_path / "other").mkdir()
+    untrusting = _zenoh_tls_config(tmp_path / "untrusting.json5", _tls_files(tmp_path / "other")[0])
+    run_id, endpoint = f"tls-{uuid.uuid4().hex[:8]}", f"tls/127.0.0.1:{free_port()}"
+    master = _popen(_cli(build_dir, "run", SCENARIO, "--out", str(tmp_path / "refused"), "--no-progress",
+                         "--no-plots", "--distributed", "--nodes", "1", "--listen", endpoint, "--run-id", run_id,
+                         "--zenoh-config", str(config), "--join-timeout", "4"))
+    node = _popen(_cli(build_dir, "node", "--connect", endpoint, "--run-id", run_id, "--name", "node1",
+                       "--zenoh-config", str(untrusting), "--wait", "4"))
+    _, err = master.communicate(timeout=60)
+    node.communicate(timeout=60)
+    assert master.returncode == 1 and "node(s) node1 did not join" in err
+
+
 def test_mixed_fleet_distributed_equals_in_process(cpf, tmp_path):
     """A vehicle with its own C dynamics FMU: its three FMUs stay together on one node."""
     args = ("run", "scenarios/mixed-fleet.toml", "--no-plots", "--set", "run.stop_time=10")
