@@ -843,7 +843,8 @@ class _Fmi2ModelExchange(_Fmi2):
 
 
 class _Fmi3CoSimulation(FmuInstance):
-    """An FMI 3.0 co-simulation FMU through fmpy's FMU3Slave (fmi3DoStep, Float64 values)."""
+    """An FMI 3.0 co-simulation FMU through fmpy's FMU3Slave (fmi3DoStep; Float64 and Float32
+    values read and written as doubles, Boolean inputs)."""
 
     _SETTERS = {"Float64": ("setFloat64", float), "Float32": ("setFloat32", float),
                 "Int8": ("setInt8", int), "UInt8": ("setUInt8", int), "Int16": ("setInt16", int),
@@ -884,30 +885,58 @@ class _Fmi3CoSimulation(FmuInstance):
     def _raw(self, fname: str):
         return self._fmu._functions[fname], self._fmu.component
 
-    def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
-        refs = self._refs(names, ("Float64",), "real getter")
-        vr = (ctypes.c_uint * len(refs))(*refs)
-        out = (ctypes.c_double * len(refs))()
-        (get, comp), n, check = self._raw("fmi3GetFloat64"), len(refs), self._check
+    # FMI 3 real types the master reads and writes as doubles: (get, set, C type).
+    _REALS = {"Float64": ("fmi3GetFloat64", "fmi3SetFloat64", ctypes.c_double),
+              "Float32": ("fmi3GetFloat32", "fmi3SetFloat32", ctypes.c_float)}
 
-        def read() -> ctypes.Array:
-            status = get(comp, vr, n, out, n)
-            if status:
-                check(status, "fmi3GetFloat64")
+    def _real_calls(self, names: Sequence[str], what: str, side: int) -> list[tuple]:
+        """One raw call per FMI 3 type among `names`: (function, name, refs, buffer, positions)."""
+        refs = self._refs(names, self._REALS, what)
+        groups: dict[str, tuple[list[int], list[int]]] = {}
+        for pos, (name, ref) in enumerate(zip(names, refs)):
+            vrs, positions = groups.setdefault(self.variable(name).type, ([], []))
+            vrs.append(ref)
+            positions.append(pos)
+        calls = []
+        for type_, (vrs, positions) in groups.items():
+            fname, ctype = self._REALS[type_][side], self._REALS[type_][2]
+            calls.append((self._raw(fname)[0], fname, (ctypes.c_uint * len(vrs))(*vrs), (ctype * len(vrs))(),
+                          positions))
+        return calls
+
+    def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
+        calls, comp, check = self._real_calls(names, "real getter", 0), self._fmu.component, self._check
+        if len(calls) == 1 and calls[0][1] == "fmi3GetFloat64":   # the common case: one call, no copy
+            get, fname, vr, out, _ = calls[0]
+            n = len(vr)
+
+            def read() -> ctypes.Array:
+                status = get(comp, vr, n, out, n)
+                if status:
+                    check(status, fname)
+                return out
+            return read
+        out = (ctypes.c_double * len(names))()
+
+        def read_mixed() -> ctypes.Array:
+            for get, fname, vr, buf, positions in calls:
+                status = get(comp, vr, len(vr), buf, len(vr))
+                if status:
+                    check(status, fname)
+                for value, pos in zip(buf, positions):
+                    out[pos] = value
             return out
-        return read
+        return read_mixed
 
     def real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
-        refs = self._refs(names, ("Float64",), "real setter")
-        vr = (ctypes.c_uint * len(refs))(*refs)
-        buf = (ctypes.c_double * len(refs))()
-        (set_, comp), n, check = self._raw("fmi3SetFloat64"), len(refs), self._check
+        calls, comp, check = self._real_calls(names, "real setter", 1), self._fmu.component, self._check
 
         def write(values: Sequence[float]) -> None:
-            buf[:] = values
-            status = set_(comp, vr, n, buf, n)
-            if status:
-                check(status, "fmi3SetFloat64")
+            for set_, fname, vr, buf, positions in calls:
+                buf[:] = [values[pos] for pos in positions]
+                status = set_(comp, vr, len(vr), buf, len(vr))
+                if status:
+                    check(status, fname)
         return write
 
     def boolean_setter(self, names: Sequence[str]) -> Callable[[Sequence[bool]], None]:

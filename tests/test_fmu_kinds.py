@@ -8,8 +8,9 @@ with gcc against fmpy's FMI headers:
   sign changes), an initial event iteration that asks for `iterations_needed` rounds of
   fmi2NewDiscreteStates, and a derivative that silently turns NaN from t_nan on (ME).  Its CS
   side steps the exact solution.
-- Decay3 (FMI 3.0 co-simulation): the same x' = a x + u stepped exactly, a Boolean input
-  `frozen`, and an fmi3DoStep that fails with a logged message from t_fail on.
+- Decay3 (FMI 3.0 co-simulation): the same x' = a x + u + u32 stepped exactly, a Boolean input
+  `frozen`, Float32 twins (output x32 = x, input u32), and an fmi3DoStep that fails with a
+  logged message from t_fail on.
 """
 from __future__ import annotations
 
@@ -266,6 +267,7 @@ typedef struct {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
     double time, x, a, x0, t_fail, u;
+    float u32;
     bool frozen;
 } Model;
 
@@ -304,6 +306,18 @@ fmi3Status fmi3SetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t 
     for (k = 0; k < nvr; k++) { double *p = ref(i, vr[k]); if (!p || vr[k] < 10) return fmi3Error; *p = v[k]; }
     return fmi3OK;
 }
+fmi3Status fmi3GetFloat32(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Float32 v[], size_t nv) {
+    size_t k; Model *m = i;
+    for (k = 0; k < nvr; k++) {
+        if (vr[k] == 2) v[k] = (float)m->x; else if (vr[k] == 21) v[k] = m->u32; else return fmi3Error;
+    }
+    return fmi3OK;
+}
+fmi3Status fmi3SetFloat32(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Float32 v[], size_t nv) {
+    size_t k;
+    for (k = 0; k < nvr; k++) { if (vr[k] != 21) return fmi3Error; ((Model*)i)->u32 = v[k]; }
+    return fmi3OK;
+}
 fmi3Status fmi3GetBoolean(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean v[], size_t nv) {
     size_t k;
     for (k = 0; k < nvr; k++) { if (vr[k] != 30) return fmi3Error; v[k] = ((Model*)i)->frozen; }
@@ -327,8 +341,9 @@ fmi3Status fmi3DoStep(fmi3Instance i, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
         return fmi3Error;
     }
     if (!m->frozen) {
-        if (m->a != 0) { double k = m->u / m->a; m->x = (m->x + k) * exp(m->a * h) - k; }
-        else m->x += m->u * h;
+        double u = m->u + m->u32;
+        if (m->a != 0) { double k = u / m->a; m->x = (m->x + k) * exp(m->a * h) - k; }
+        else m->x += u * h;
     }
     m->time = t + h;
     *lastSuccessfulTime = m->time;
@@ -347,10 +362,13 @@ DECAY3_MD = f"""<?xml version="1.0" encoding="UTF-8"?>
     <Float64 name="x0" valueReference="11" causality="parameter" variability="fixed" start="1.0"/>
     <Float64 name="t_fail" valueReference="12" causality="parameter" variability="fixed" start="1e300"/>
     <Float64 name="u" valueReference="20" causality="input" variability="continuous" start="0.0"/>
+    <Float32 name="x32" valueReference="2" causality="output" variability="continuous" initial="calculated"/>
+    <Float32 name="u32" valueReference="21" causality="input" variability="continuous" start="0.0"/>
     <Boolean name="frozen" valueReference="30" causality="input" variability="discrete" start="false"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="1"/>
+    <Output valueReference="2"/>
   </ModelStructure>
 </fmiModelDescription>
 """
@@ -639,6 +657,25 @@ def test_fmi3_co_simulation_runs_through_the_master(decay3_fmu, work):
     r = rows.array()
     exact = (2.0 - 0.5) * np.exp(-0.5 * r[:, 0]) + 0.5           # x' = -0.5 x + 0.25
     assert master.steps_done == 40 and np.abs(r[:, 1] - exact).max() < 1e-12
+
+
+def test_fmi3_float32_variables_mixed_with_float64(decay3_fmu, work):
+    """Float32 inputs and outputs go through the same getters and setters as Float64 ones, each
+    type in its own fmi3Get/SetFloat32|64 call, in the order asked for."""
+    model = load_model(decay3_fmu, work / "x")
+    inst = FmuInstance(model, "d3f")
+    try:
+        inst.initialize(0.0, 2.0)
+        get, set_inputs = inst.real_getter(["x32", "x", "u32"]), inst.real_setter(["u32", "u"])
+        set_inputs([0.25, 0.5])                                   # x' = -x + 0.75
+        assert list(get())[2] == 0.25
+        inst.do_step(0.0, 0.5)
+        x32, x, _ = get()
+        exact = (1.0 - 0.75) * math.exp(-0.5) + 0.75
+        assert x == pytest.approx(exact, abs=1e-14)
+        assert x32 == float(np.float32(x)) and x32 != x          # the output's own precision
+    finally:
+        inst.close()
 
 
 def test_fmi3_boolean_input_and_error_with_fmu_message(decay3_fmu, work):
