@@ -36,6 +36,7 @@ from .mapping import CONTRACT_INPUTS, CONTRACT_OUTPUTS
 ROLES: dict[str, dict[str, str]] = {
     "vehicle": {**{n: "input" for n in CONTRACT_INPUTS}, **{n: "output" for n in CONTRACT_OUTPUTS}},
 }
+_REAL_TYPES = ("Real", "Float64", "Float32")   # FMI 2 / FMI 3 types a contract signal can have
 # Keys of a [map] table that are not contract variables (read by cosim/mapping.py).
 _MAP_OPTIONS = {"frame"}
 # Words that suggest a contract variable in an FMU's variable names (and descriptions: `words`),
@@ -76,7 +77,7 @@ class VariableCheck:
 
     @property
     def ok(self) -> bool:
-        return self.causality == self.expected and self.type in ("Real", "Float64")
+        return self.causality == self.expected and self.type in _REAL_TYPES
 
     @property
     def problem(self) -> str | None:
@@ -85,7 +86,7 @@ class VariableCheck:
             return f"missing: no variable '{self.variable}'{near}"
         if self.causality != self.expected:
             return f"'{self.variable}' is {_a(self.causality)} {self.causality}, the contract needs {_a(self.expected)} {self.expected}"
-        if self.type not in ("Real", "Float64"):
+        if self.type not in _REAL_TYPES:
             return f"'{self.variable}' is {self.type}, the contract needs a Real"
         return None
 
@@ -290,6 +291,8 @@ def check_fmu(path: Path, role: str | None = "vehicle", mapping: Mapping[str, st
     if role:
         ins = [v.variable for v in variables if v.expected == "input" and v.ok]
         outs = [v.variable for v in variables if v.expected == "output" and v.ok]
+        warnings += direct_feedthrough_warnings(desc, {v.contract: v.variable for v in variables
+                                                       if v.expected == "output" and v.ok})
     else:
         ins, outs = list(base["inputs"]), list(base["outputs"])
     if not outs and not role:
@@ -303,6 +306,15 @@ def check_fmu(path: Path, role: str | None = "vehicle", mapping: Mapping[str, st
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     return CheckReport(**base, run=run, errors=tuple(errors), warnings=tuple(warnings))
+
+
+def direct_feedthrough_warnings(desc: FmuDescription, outputs: Mapping[str, str]) -> list[str]:
+    """Contract outputs (contract name -> FMU variable) that the FMU's ModelStructure says depend
+    on its inputs at the same instant: the master reads vehicle outputs as states, before it
+    sets the step's forces, so on that path the vehicle sees the forces one step late."""
+    return [f"{contract} ('{var}') depends directly on input(s) {', '.join(desc.direct_inputs[var])} "
+            "(ModelStructure): cpf reads vehicle outputs before it sets the step's forces, so that "
+            "path lags one communication step" for contract, var in outputs.items() if var in desc.direct_inputs]
 
 
 def format_report(report: CheckReport) -> str:

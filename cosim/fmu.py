@@ -32,7 +32,7 @@ import shutil
 import tempfile
 import zipfile
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Collection, Mapping, Sequence
 
@@ -100,6 +100,8 @@ class FmuDescription:
     states: tuple[str, ...]                 # continuous states (ME), in state-vector order
     n_event_indicators: int
     generation_tool: str
+    # output -> the inputs it depends on at the same instant, where ModelStructure declares it
+    direct_inputs: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def fmi_major(self) -> int:
@@ -226,6 +228,11 @@ def read_fmu(path: Path) -> FmuDescription:
                         if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")})
     variables = {v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                                   v.start, v.description or "") for v in md.modelVariables}
+    direct = {}
+    for unknown in md.outputs:
+        inputs = tuple(d.name for d in unknown.dependencies or () if d.causality == "input")
+        if inputs:
+            direct[unknown.variable.name] = inputs
     states = []
     for i, unknown in enumerate(md.derivatives):
         state = getattr(unknown.variable, "derivative", None)
@@ -235,7 +242,7 @@ def read_fmu(path: Path) -> FmuDescription:
                           platforms=tuple(platforms), files=files,
                           has_sources=any(n.startswith("sources/") and not n.endswith("/") for n in files),
                           states=tuple(states), n_event_indicators=int(md.numberOfEventIndicators or 0),
-                          generation_tool=md.generationTool or "")
+                          generation_tool=md.generationTool or "", direct_inputs=direct)
 
 
 def choose_kind(desc: FmuDescription, kind: str | None = None) -> str:

@@ -236,11 +236,23 @@ def _warn_if_cold(models) -> None:
               "(numba, about 30 s each, cached afterwards)", file=sys.stderr, flush=True)
 
 
+def _warn_direct_feedthrough(scn) -> None:
+    """A vehicle FMU declaring contract outputs that depend on its inputs at the same instant."""
+    from .check import direct_feedthrough_warnings
+    from .fmu import read_fmu
+    from .mapping import CONTRACT_OUTPUTS
+    for vehicle, sv in scn.split.items():
+        outputs = {c: sv.mapping[c].variable for c in CONTRACT_OUTPUTS}
+        for warning in direct_feedthrough_warnings(read_fmu(sv.fmu), outputs):
+            print(f"cpf: warning: vehicle {vehicle}: {warning}", file=sys.stderr, flush=True)
+
+
 def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     fmus, models_by_name, scn, system = load_run(scenario_path, options.build_dir, options.overrides)
     extract_dir = Path(options.build_dir) / "extracted"
     used = {Path(spec.fmu) for spec in system.instances}
     _warn_if_cold([m for m in models_by_name.values() if m.path in used])
+    _warn_direct_feedthrough(scn)
     if options.distributed is not None and options.distributed.deployment is not None:
         from .distributed import split_system
         try:   # bad input: before the run

@@ -237,3 +237,27 @@ def test_check_model_exchange_fmu_that_goes_nan_fails_with_time_and_state(work):
             "t = 0.25 s to 0.26 s: x = nan") in report.run.error
     default = check_fmu(fmu, role=None, extract_dir=work / "x")
     assert default.run.kind == "cs" and "checked as co-simulation" in format_report(default)
+
+
+def test_output_declared_to_depend_on_an_input_is_a_warning(c_vehicle, work, tmp_path):
+    """The C vehicle's outputs depend on its states only (no warning); a copy whose
+    ModelStructure says vel_x depends on thrust at the same instant gets a warning that the
+    master reads vehicle outputs before the step's forces (a one-step lag on that path)."""
+    import re
+    clean = check_fmu(c_vehicle["cs"], "vehicle", C_MAPPING, extract_dir=work / "x")
+    assert clean.ok and not clean.warnings
+    with zipfile.ZipFile(c_vehicle["cs"]) as zin:
+        xml = zin.read("modelDescription.xml").decode()
+        members = {i.filename: zin.read(i.filename) for i in zin.infolist()}
+    index = {name: i for i, name in re.findall(r'<!-- (\d+) --><ScalarVariable name="([^"]+)"', xml)}
+    xml = re.sub(rf'(<Unknown index="{index["vel_x"]}" dependencies=")([^"]*)"',
+                 lambda m: f'{m.group(1)}{(m.group(2) + " " + index["thrust"]).strip()}"', xml, count=1)
+    coupled = tmp_path / "CVehicleCS.fmu"
+    with zipfile.ZipFile(coupled, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name, data in members.items():
+            zout.writestr(name, xml.encode() if name == "modelDescription.xml" else data)
+    assert read_fmu(coupled).direct_inputs == {"vel_x": ("thrust",)}
+    report = check_fmu(coupled, "vehicle", C_MAPPING, extract_dir=work / "x")
+    (warning,) = report.warnings
+    assert warning.startswith("u ('vel_x') depends directly on input(s) thrust (ModelStructure)")
+    assert report.ok and "warning    u ('vel_x')" in format_report(report)   # a warning, not a failure
