@@ -12,9 +12,10 @@ Key space of a run (besides the emulator's cpf/<run_id>/net/**):
   cpf/<run_id>/node/<node>/cmd      master -> node  <q step (-1: stop)
   cpf/<run_id>/node/<node>/reply    node -> master  <qq step, status, then row doubles or
                                                     (status 1) a UTF-8 error message
-  cpf/<run_id>/sig/up/<instance>/<state|through>    node -> master  <q step, then doubles:
-  cpf/<run_id>/sig/down/<instance>/<state|through>  master -> nodes  outputs of an instance that
-        feed instances on other nodes (RemoteGroup; the master relays up to down)
+  cpf/<run_id>/sig/<instance>/<state|through>  node -> nodes  <q step, then doubles: outputs of
+        an instance that feed instances on other nodes (RemoteGroup)
+The master's session is a Zenoh router and the nodes are its clients, so node-to-node
+samples are forwarded by the router (peers do not route for each other with gossip off).
 One exchange per node and communication step, not one per variable.  Commands run up to a
 window ahead of the last step every node answered (see DistributedMaster._run); a node answers
 its steps in order.
@@ -55,10 +56,10 @@ def key(run_id: str, *parts: str) -> str:
     return "/".join(("cpf", run_id, *parts))
 
 
-def signal_key(run_id: str, direction: str, group: RemoteGroup) -> str:
-    """Outputs crossing nodes: `up` from the exporting node to the master, `down` from the
-    master to the importing nodes (peers do not route for each other with gossip off)."""
-    return key(run_id, "sig", direction, group.instance, "through" if group.through else "state")
+def signal_key(run_id: str, group: RemoteGroup) -> str:
+    """Outputs crossing nodes: published by the exporting node, routed by the master's Zenoh
+    router to the importing ones (the nodes are its clients)."""
+    return key(run_id, "sig", group.instance, "through" if group.through else "state")
 
 
 def placement_round_robin(vehicles: Sequence[str], n_nodes: int) -> dict[str, list[str]]:
@@ -238,10 +239,6 @@ class DistributedMaster:
                                                str(sample.key_expr).rsplit("/", 1)[-1], b"")))
         self._token = session.liveliness().declare_token(key(run_id, "alive", "master"))
         self._links = {n: _NodeLink(session, run_id, n, events) for n in self.placement}
-        up, down = key(run_id, "sig", "up") + "/", key(run_id, "sig", "down") + "/"
-        self._relay = session.declare_subscriber(up + "**", lambda sample: session.put(
-            down + str(sample.key_expr)[len(up):], sample.payload.to_bytes(),
-            congestion_control=zenoh.CongestionControl.BLOCK))
         # With zero delay a node waits for the emulator within a step: pump often then.
         self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
         self._parts = split_system(system, self.placement)
@@ -381,7 +378,7 @@ class DistributedMaster:
             self._event(0.01)
         for link in self._links.values():
             link.close()
-        for entity in (self._relay, self._liveliness, self._token):
+        for entity in (self._liveliness, self._token):
             try:
                 entity.undeclare()
             except Exception:

@@ -13,6 +13,7 @@ import queue
 import struct
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -24,7 +25,7 @@ import zenoh
 
 from network.emulator import Port
 from network.schedule import SendSchedule
-from network.zenoh_config import peer_config
+from network.zenoh_config import session_config
 
 from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key, signal_key
 from .master import Master, MasterOptions
@@ -68,8 +69,8 @@ def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
 
 
 class _Signals:
-    """Outputs crossing between nodes: exports go up to the master, which relays them down
-    to every node that imports them (cosim/distributed.py); a fetch waits for its step."""
+    """Outputs crossing between nodes, node to node through the master's Zenoh router; a
+    fetch waits for its step."""
 
     def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float):
         self.timeout = timeout
@@ -79,11 +80,11 @@ class _Signals:
         self._entities = []
         for group in system.exports:
             self._entities.append(session.declare_publisher(
-                signal_key(run_id, "up", group), congestion_control=zenoh.CongestionControl.BLOCK))
+                signal_key(run_id, group), congestion_control=zenoh.CongestionControl.BLOCK))
         self._pubs = dict(zip(system.exports, self._entities))
         for group in system.imports:
             self._entities.append(session.declare_subscriber(
-                signal_key(run_id, "down", group), lambda sample, g=group: self._arrive(g, sample)))
+                signal_key(run_id, group), lambda sample, g=group: self._arrive(g, sample)))
 
     def _arrive(self, group: RemoteGroup, sample) -> None:
         data = sample.payload.to_bytes()
@@ -119,6 +120,21 @@ class _Signals:
 
 
 
+def _open_client(config: zenoh.Config, connect: Sequence[str], wait: float, say) -> zenoh.Session | None:
+    """A client session opens only once its router (the master) answers: retry up to `wait` s,
+    so nodes may be started before the master."""
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError as exc:
+            if time.monotonic() > deadline:
+                say(f"cannot reach the master at {', '.join(connect) or 'the configured endpoints'} "
+                    f"within {wait} s ({exc}): exiting")
+                return None
+            time.sleep(0.2)
+
+
 def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str, build_dir: Path,
           wait: float = 60.0, config_file: Path | None = None) -> int:
     """Run one node until the master stops it; returns a process exit code."""
@@ -130,10 +146,14 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
         for endpoint_key, values in (("connect/endpoints", connect), ("listen/endpoints", listen)):
             if values:
                 config.insert_json5(endpoint_key, json.dumps(list(values)))
+        config.insert_json5("mode", json.dumps("client"))   # the master is the run's router
     else:
-        config = peer_config(listen=listen, connect=connect)
+        config = session_config("client", listen=listen, connect=connect)
+    session = _open_client(config, connect, wait, say)
+    if session is None:
+        return 3
     events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload) from Zenoh callbacks
-    with zenoh.open(config) as session:
+    with session:
         base = key(run_id, "node", name)
         # Callbacks into one queue: the node sleeps in queue.get until the master speaks or
         # leaves (no polling: nodes share the cores with the master).  Undeclared in finally.

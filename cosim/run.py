@@ -117,7 +117,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     import zenoh
 
     from network.emulator import Emulator
-    from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
+    from network.zenoh_config import free_tcp_port, loopback_endpoint, session_config
 
     from .distributed import DistributedMaster, DistributedOptions, reap, spawn_nodes
 
@@ -128,8 +128,9 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     if dist.zenoh_config is not None:
         config = zenoh.Config.from_file(str(dist.zenoh_config))
         config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+        config.insert_json5("mode", json.dumps("router"))   # it routes between the nodes
     else:
-        config = peer_config(listen=[endpoint])
+        config = session_config("router", listen=[endpoint])
     with zenoh.open(config) as session:
         emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,

@@ -30,9 +30,15 @@ def free_tcp_port() -> int:
 
 def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
     """A peer-mode config that listens on and connects to exactly the given endpoints."""
+    return session_config("peer", listen, connect)
+
+
+def session_config(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
+    """A config of `mode` ("peer"; "router" for a distributed run's master, "client" for its
+    nodes: the router forwards between its clients) on exactly the given endpoints."""
     cfg = zenoh.Config()
     settings = {
-        "mode": "peer",
+        "mode": mode,
         "listen/endpoints": list(listen),
         "connect/endpoints": list(connect),
         "scouting/multicast/enabled": False,
