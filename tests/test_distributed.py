@@ -109,6 +109,14 @@ def test_node_for_another_run(build_dir, tmp_path):
     assert nodes[0].returncode == 3 and "no set-up from a master of run 'some-other-run'" in node_err
 
 
+def test_node_without_a_master_gives_up_after_its_wait(build_dir):
+    port = __import__("network.zenoh_config", fromlist=["free_tcp_port"]).free_tcp_port()
+    node = _popen(_cli(build_dir, "node", "--connect", f"tcp/127.0.0.1:{port}", "--run-id", "nobody",
+                       "--name", "node1", "--wait", "1.5"))
+    _, err = node.communicate(timeout=30)
+    assert node.returncode == 3 and f"cannot reach the master at tcp/127.0.0.1:{port} within 1.5 s" in err
+
+
 def test_master_with_a_node_missing(build_dir, tmp_path):
     master, nodes = _start(build_dir, tmp_path, 2, node_names=["node1"], extra=("--join-timeout", "3"))
     out, err = master.communicate(timeout=60)
