@@ -14,8 +14,8 @@ Key space of a run (besides the emulator's cpf/<run_id>/net/**):
                                                     (status 1) a UTF-8 error message
   cpf/<run_id>/sig/<instance>/<state|through>  node -> nodes  <q step, then doubles: outputs of
         an instance that feed instances on other nodes (RemoteGroup)
-The master's session is a Zenoh router and the nodes are its clients, so node-to-node
-samples are forwarded by the router (peers do not route for each other with gossip off).
+The nodes are Zenoh clients of the master's (peer) session, which routes node-to-node samples
+for them (peers would not route for each other with gossip off).
 One exchange per node and communication step, not one per variable.  Commands run up to a
 window ahead of the last step every node answered (see DistributedMaster._run); a node answers
 its steps in order.
@@ -57,8 +57,8 @@ def key(run_id: str, *parts: str) -> str:
 
 
 def signal_key(run_id: str, group: RemoteGroup) -> str:
-    """Outputs crossing nodes: published by the exporting node, routed by the master's Zenoh
-    router to the importing ones (the nodes are its clients)."""
+    """Outputs crossing nodes: published by the exporting node, routed by the master's session
+    to the importing ones (the nodes are its Zenoh clients)."""
     return key(run_id, "sig", group.instance, "through" if group.through else "state")
 
 

@@ -69,8 +69,8 @@ def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
 
 
 class _Signals:
-    """Outputs crossing between nodes, node to node through the master's Zenoh router; a
-    fetch waits for its step."""
+    """Outputs crossing between nodes, node to node through the master's session (the nodes
+    are its Zenoh clients); a fetch waits for its step."""
 
     def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float):
         self.timeout = timeout
@@ -121,8 +121,8 @@ class _Signals:
 
 
 def _open_client(config: zenoh.Config, connect: Sequence[str], wait: float, say) -> zenoh.Session | None:
-    """A client session opens only once its router (the master) answers: retry up to `wait` s,
-    so nodes may be started before the master."""
+    """A client session opens only once the master's session answers: retry up to `wait` s, so
+    nodes may be started before the master."""
     deadline = time.monotonic() + wait
     while True:
         try:
@@ -146,7 +146,7 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
         for endpoint_key, values in (("connect/endpoints", connect), ("listen/endpoints", listen)):
             if values:
                 config.insert_json5(endpoint_key, json.dumps(list(values)))
-        config.insert_json5("mode", json.dumps("client"))   # the master is the run's router
+        config.insert_json5("mode", json.dumps("client"))   # the master routes for its clients
     else:
         config = session_config("client", listen=listen, connect=connect)
     session = _open_client(config, connect, wait, say)

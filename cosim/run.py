@@ -128,9 +128,8 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     if dist.zenoh_config is not None:
         config = zenoh.Config.from_file(str(dist.zenoh_config))
         config.insert_json5("listen/endpoints", json.dumps([endpoint]))
-        config.insert_json5("mode", json.dumps("router"))   # it routes between the nodes
-    else:
-        config = session_config("router", listen=[endpoint])
+    else:   # a peer: it routes between its client nodes
+        config = session_config("peer", listen=[endpoint])
     with zenoh.open(config) as session:
         emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
         dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,

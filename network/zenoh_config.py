@@ -34,8 +34,8 @@ def peer_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zeno
 
 
 def session_config(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
-    """A config of `mode` ("peer"; "router" for a distributed run's master, "client" for its
-    nodes: the router forwards between its clients) on exactly the given endpoints."""
+    """A config of `mode` ("peer"; "client" for the nodes of a distributed run, so the master's
+    peer session routes between them) on exactly the given endpoints."""
     cfg = zenoh.Config()
     settings = {
         "mode": mode,
