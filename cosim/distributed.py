@@ -56,6 +56,16 @@ def key(run_id: str, *parts: str) -> str:
     return "/".join(("cpf", run_id, *parts))
 
 
+def undeclare_all(entities) -> None:
+    """Undeclare Zenoh publishers, subscribers and tokens at shutdown, each whatever the others
+    do (a session already closed by a failure must not hide the original error)."""
+    for entity in entities:
+        try:
+            entity.undeclare()
+        except Exception:
+            pass
+
+
 def signal_key(run_id: str, group: RemoteGroup) -> str:
     """Outputs crossing nodes: published by the exporting node, routed by the master's session
     to the importing ones (the nodes are its Zenoh clients)."""
@@ -205,11 +215,7 @@ class _NodeLink:
             lambda sample: events.put(("ready", name, sample.payload.to_bytes())))
 
     def close(self) -> None:
-        for entity in (self.cmd, self.setup, self.reply, self.ready):
-            try:
-                entity.undeclare()
-            except Exception:
-                pass
+        undeclare_all((self.cmd, self.setup, self.reply, self.ready))
 
 
 class DistributedMaster:
@@ -378,11 +384,7 @@ class DistributedMaster:
             self._event(0.01)
         for link in self._links.values():
             link.close()
-        for entity in (self._liveliness, self._token):
-            try:
-                entity.undeclare()
-            except Exception:
-                pass
+        undeclare_all((self._liveliness, self._token))
 
 
 def spawn_nodes(names: Sequence[str], endpoint: str, run_id: str, build_dir: Path,

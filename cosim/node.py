@@ -27,7 +27,7 @@ from network.emulator import Port
 from network.schedule import SendSchedule
 from network.zenoh_config import session_config
 
-from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key, signal_key
+from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key, signal_key, undeclare_all
 from .master import Master, MasterOptions
 from .system import Connection, InstanceSpec, Publication, RemoteGroup, Subscription, System
 
@@ -112,11 +112,7 @@ class _Signals:
             self._arrived.notify_all()
 
     def close(self) -> None:
-        for entity in reversed(self._entities):
-            try:
-                entity.undeclare()
-            except Exception:
-                pass
+        undeclare_all(reversed(self._entities))
 
 
 
@@ -236,8 +232,4 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                 signals.close()
             for port in ports.values():
                 port.close()
-            for entity in (token, master_alive, setup_sub, cmd_sub, reply, ready):
-                try:
-                    entity.undeclare()
-                except Exception:
-                    pass
+            undeclare_all((token, master_alive, setup_sub, cmd_sub, reply, ready))
