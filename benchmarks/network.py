@@ -64,7 +64,7 @@ if str(ROOT) not in sys.path:
 
 import zenoh  # noqa: E402
 
-from cosim.recorder import NetworkLog  # noqa: E402
+from cosim.engine.recorder import NetworkLog  # noqa: E402
 from fleet import fleet_toml  # noqa: E402  (benchmarks/fleet.py)
 from cosim.run import RunOptions, run_scenario  # noqa: E402
 from network.emulator import (InProcessNetwork, MessageRecord)

@@ -123,7 +123,7 @@ def _cmd_theory(args) -> int:
 
 
 def _cmd_node(args) -> int:
-    from .node import serve
+    from .engine.node import serve
     return serve(args.connect, args.listen, args.run_id, args.name, args.build_dir, wait=args.wait,
                  config_file=args.zenoh_config)
 

@@ -14,7 +14,7 @@ import numpy as np
 from fmus.physics import closed_loop as cl
 from fmus.physics.coordination import LAWS, reference_speed
 
-from .recorder import ResultsRecorder
+from .engine.recorder import ResultsRecorder
 from .scenario import Scenario, coordination_instance
 
 

@@ -25,8 +25,8 @@ from fmus.build import build_all
 from network.emulator import InProcessNetwork
 
 from .fmu import load_model
-from .master import Master, MasterOptions
-from .recorder import NetworkLog, ResultsRecorder
+from .engine.master import Master, MasterOptions
+from .engine.recorder import NetworkLog, ResultsRecorder
 from .scenario import Catalog, build_system, load_scenario
 from .summary import summarize
 
@@ -119,7 +119,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
     from network.emulator import Emulator
     from network.zenoh_config import free_tcp_port, loopback_endpoint, session_config
 
-    from .distributed import DistributedMaster, DistributedOptions, reap, spawn_nodes
+    from .engine.distributed import DistributedMaster, DistributedOptions, reap, spawn_nodes
 
     dist = options.distributed
     endpoint = dist.listen or loopback_endpoint(free_tcp_port())
@@ -167,7 +167,7 @@ def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_i
 
 def _placement(scn, dist: DistributedRun) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
     """(what each node hosts as the deployment names it, the FMU instances of each node)."""
-    from .distributed import load_deployment, place_instances, placement_round_robin
+    from .engine.distributed import load_deployment, place_instances, placement_round_robin
     from .scenario import instances_of_vehicles
     of_vehicle = instances_of_vehicles(scn)
     entries = (load_deployment(dist.deployment, of_vehicle) if dist.deployment is not None
@@ -254,7 +254,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     _warn_if_cold([m for m in models_by_name.values() if m.path in used])
     _warn_direct_feedthrough(scn)
     if options.distributed is not None and options.distributed.deployment is not None:
-        from .distributed import split_system
+        from .engine.distributed import split_system
         try:   # bad input: before the run
             split_system(system, _placement(scn, options.distributed)[1])
         except ValueError as exc:

@@ -20,7 +20,7 @@ from fmus.physics.coordination import LAWS
 from network.schedule import NetworkConfigError, NetworkPlan, plan_from_config
 
 from .fmu import ModelInfo
-from .system import Connection, InstanceSpec, Publication, Subscription, System
+from .engine.system import Connection, InstanceSpec, Publication, Subscription, System
 
 SECTIONS = ("run", "coordination", "network", "vehicle_defaults", "vehicles")
 RUN_KEYS = ("name", "stop_time", "step", "transient", "record")

@@ -367,7 +367,7 @@ def test_vehicle_node_killed_while_another_node_waits_for_it(build_dir, tmp_path
 RACE = """
 import sys, time
 from pathlib import Path
-from cosim.distributed import fmu_cache_path
+from cosim.engine.distributed import fmu_cache_path
 from cosim.fmu import load_model
 fmu, root, go = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
 while not go.exists():

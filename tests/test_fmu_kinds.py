@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 
 from cosim.fmu import FmuError, FmuInstance, IntegratorOptions, load_model
-from cosim.master import Master, MasterOptions
-from cosim.system import InstanceSpec, System
+from cosim.engine.master import Master, MasterOptions
+from cosim.engine.system import InstanceSpec, System
 from fmus.external.build_c import build_c_vehicle
 
 FMPY_C = Path(fmpy.__file__).resolve().parent / "c-code"

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from cosim.fmu import load_model
-from cosim.master import Master, MasterOptions
-from cosim.recorder import NetworkLog, ResultsRecorder
+from cosim.engine.master import Master, MasterOptions
+from cosim.engine.recorder import NetworkLog, ResultsRecorder
 from cosim.scenario import build_system, load_scenario
-from cosim.system import Connection, InstanceSpec, System, feedthrough_order
+from cosim.engine.system import Connection, InstanceSpec, System, feedthrough_order
 from network.emulator import InProcessNetwork
 from tests.conftest import ROOT
 

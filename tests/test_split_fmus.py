@@ -36,8 +36,8 @@ import numpy as np
 import pytest
 
 from cosim.fmu import FmuError, load_model
-from cosim.master import Master, MasterOptions
-from cosim.system import Connection, InstanceSpec, System
+from cosim.engine.master import Master, MasterOptions
+from cosim.engine.system import Connection, InstanceSpec, System
 from fmus.physics import params as P
 from fmus.physics import split
 from tests.conftest import ROOT
@@ -278,7 +278,7 @@ def test_vehicle_and_follower_in_two_parts_equal_the_whole(env):
     follower needs them; the forces come back before the vehicle's inputs are set."""
     import threading
 
-    from cosim.distributed import split_system as split_parts
+    from cosim.engine.distributed import split_system as split_parts
     fmus, models, extract = env
     h, stop = 0.02, 10.0
     whole = split_system(fmus, auv1_parameters())

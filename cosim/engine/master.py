@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Protocol, Sequence
 
-from .fmu import FmuInstance, ModelInfo, load_model
+from ..fmu import FmuInstance, ModelInfo, load_model
 from .system import RemoteGroup, System, feedthrough_order
 
 

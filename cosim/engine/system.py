@@ -69,7 +69,7 @@ class System:
     publications: tuple[Publication, ...] = ()
     subscriptions: tuple[Subscription, ...] = ()
     record: tuple[tuple[str, str], ...] = ()
-    # A part of a larger System (cosim.distributed.split_system): what crosses to other parts,
+    # A part of a larger System (cosim.engine.distributed.split_system): what crosses to other parts,
     # and the whole System's feed-through order, which every part follows.
     exports: tuple[RemoteGroup, ...] = ()
     imports: tuple[RemoteGroup, ...] = ()
