@@ -153,6 +153,27 @@ def _cmd_monitor(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep.runner import SweepOptions, run_sweep
+    from .sweep.spec import SweepError
+    from .scenario import ScenarioError
+    out = Path(args.out) if args.out else Path("out") / Path(args.sweep).stem
+    options = SweepOptions(out, args.build_dir, workers=args.workers, scheduler=args.scheduler,
+                           progress=not args.no_progress)
+    try:
+        outcome = run_sweep(Path(args.sweep), options)
+    except (SweepError, ScenarioError, ValueError) as exc:
+        print(f"cpf sweep: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"cpf sweep: interrupted; completed cases are kept in {out} (run the same command to go on)",
+              file=sys.stderr)
+        return 130
+    print(f"{outcome.completed} case(s) completed, {outcome.failed} not completed, {outcome.skipped} "
+          f"already done; tables in {outcome.out_dir}")
+    return 0 if outcome.ok else 1
+
+
 def parser() -> argparse.ArgumentParser:
     from .run import default_build_dir
     p = argparse.ArgumentParser(prog="cpf", description=__doc__)
@@ -219,6 +240,13 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     m.add_argument("--wait", type=float, default=30.0, help="how long to wait for the run to start")
     m.set_defaults(fn=_cmd_monitor)
+    sw = sub.add_parser("sweep", help="run a sweep file: a grid of scenario overrides x seeds, on Dask")
+    sw.add_argument("sweep")
+    sw.add_argument("--out", help="output folder (default: out/<sweep name>)")
+    sw.add_argument("--workers", type=int, default=2, help="worker processes of the local Dask cluster")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.set_defaults(fn=_cmd_sweep)
     pl = sub.add_parser("plot", help="draw trajectories.png and coordination.png of a run folder")
     pl.add_argument("out_dir")
     pl.set_defaults(fn=_cmd_plot)

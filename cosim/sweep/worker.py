@@ -1,0 +1,139 @@
+"""One case on a Dask worker: everything it needs travels in the payload (the scenario's text, its
+overrides, the bytes of any third-party vehicle FMU), so a worker on another host needs only `cpf`.
+
+The worker runs the case in a folder of its own and sends the files back; the client writes them.
+Our own FMUs are built (once, under a lock) into the worker's build folder and reused, with their
+compiled physics, by every case that worker runs.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import tempfile
+import traceback
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .spec import toml_literal
+
+CASE_FILES = ("results.csv", "results.parquet", "network.csv", "summary.json", "theory.json", "run.json")
+
+
+@dataclass(frozen=True)
+class CasePayload:
+    case_id: str
+    code_version: str
+    scenario_name: str                  # file name of the base scenario
+    scenario_text: str
+    overrides: tuple[str, ...]
+    external_fmus: tuple[tuple[str, bytes], ...] = ()   # (vehicle, FMU bytes)
+    build_dir: str | None = None        # None: the worker's default build folder
+    record_every: int = 1
+    record_format: str = "csv"
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    case_id: str
+    status: str                          # completed | failed | interrupted | error (never ran)
+    error: str | None
+    summary: dict = field(default_factory=dict)
+    theory: dict = field(default_factory=dict)
+    files: dict = field(default_factory=dict)   # name -> zlib-compressed bytes
+
+
+@contextlib.contextmanager
+def _locked(folder: Path):
+    """One process at a time builds into a build folder (workers of one host share it)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".cpf-build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+_EXAMPLES = {"example:CVehicleCS": "cs", "example:CVehicleME": "me"}   # the C vehicles of fmus/external
+
+
+def _prebuild(build_dir: Path, resolved: dict) -> None:
+    from fmus.build import build_all
+    examples = {table.get("vehicle") for table in resolved.get("vehicles", {}).values()
+                if isinstance(table, dict)} & set(_EXAMPLES)
+    with _locked(build_dir):
+        build_all(build_dir)
+        if examples:
+            from fmus.external.build_c import build_c_vehicle
+            for name in sorted(examples):
+                build_c_vehicle(build_dir / "external", _EXAMPLES[name])
+
+
+def decimate_csv(path: Path, every: int) -> None:
+    """Keep the header, every `every`-th row from t_0 and the last row."""
+    lines = path.read_text().splitlines(keepends=True)
+    header, rows = lines[:1], lines[1:]
+    kept = rows[::every]
+    if rows and (len(rows) - 1) % every:
+        kept.append(rows[-1])
+    path.write_text("".join(header + kept))
+
+
+def to_parquet(csv_path: Path) -> Path:
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+    table = pacsv.read_csv(csv_path)
+    target = csv_path.with_suffix(".parquet")
+    pq.write_table(table, target)
+    csv_path.unlink()
+    return target
+
+
+def _materialise(payload: CasePayload, folder: Path) -> tuple[Path, tuple[str, ...]]:
+    scenario = folder / "scenario" / payload.scenario_name
+    scenario.parent.mkdir(parents=True)
+    scenario.write_text(payload.scenario_text, encoding="utf-8")
+    extra = []
+    for vehicle, blob in payload.external_fmus:
+        fmu = scenario.parent / f"{vehicle}.fmu"
+        fmu.write_bytes(blob)
+        extra.append(f"vehicles.{vehicle}.vehicle={toml_literal(str(fmu))}")
+    return scenario, (*payload.overrides, *extra)
+
+
+def _collect(out: Path, payload: CasePayload) -> dict:
+    results = out / "results.csv"
+    if results.is_file():
+        if payload.record_every > 1:
+            decimate_csv(results, payload.record_every)
+        if payload.record_format == "parquet":
+            to_parquet(results)
+    return {name: zlib.compress((out / name).read_bytes(), 3) for name in CASE_FILES if (out / name).is_file()}
+
+
+def run_case(payload: CasePayload) -> CaseResult:
+    """Run one case; never raises for a failing case (its error comes back in the result)."""
+    from ..run import RunOptions, default_build_dir, run_scenario
+    from .cases import code_version, resolve
+    if payload.code_version != code_version():
+        return CaseResult(payload.case_id, "error", f"this worker runs cpf-cosim {code_version()}, the sweep "
+                          f"was planned with {payload.code_version}: install the same version on every worker")
+    build_dir = Path(payload.build_dir) if payload.build_dir else default_build_dir()
+    with tempfile.TemporaryDirectory(prefix=f"cpf-case-{payload.case_id}-") as tmp:
+        folder = Path(tmp)
+        try:
+            scenario, overrides = _materialise(payload, folder)
+            _prebuild(build_dir, resolve(payload.scenario_text, overrides, scenario))
+            outcome = run_scenario(scenario, RunOptions(folder / "out", build_dir, overrides, progress=False,
+                                                        plots=False, run_id=f"sweep-{payload.case_id}"))
+        except Exception as exc:   # bad input found on the worker, or a crash: a row with its error
+            return CaseResult(payload.case_id, "error", f"{type(exc).__name__}: {exc}",
+                              files={"error.txt": zlib.compress(traceback.format_exc().encode())})
+        out = folder / "out"
+        theory_path = out / "theory.json"
+        theory = json.loads(theory_path.read_text()) if theory_path.is_file() else {}
+        summary = outcome.summary
+        return CaseResult(payload.case_id, summary["status"], summary.get("error"), summary, theory,
+                          _collect(out, payload))
