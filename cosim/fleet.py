@@ -1,0 +1,102 @@
+"""Generated fleets: a `[fleet]` section that makes n vehicles and their graph from a few numbers,
+so fleet size is one scenario value (`cpf run --set fleet.n=30`, a sweep axis `fleet.n`).
+
+```toml
+[fleet]
+n = 10                  # vehicles auv1..auv10
+paths = "helices"       # the helices of section 7.1.2, one depth offset apart
+first_depth = -12.0     # m, z0 of the first helix
+depth_spacing = 3.0     # m between consecutive helices (the formation: a vertical line)
+graph = "ring"          # line | ring | star | k-nearest | random
+k = 2                   # k-nearest: each vehicle's k nearest helices (by offset; ties: the lower index)
+p = 0.2                 # random: a seeded random spanning tree plus each other pair with probability p
+seed = 1                # random graphs
+```
+The section expands into `[vehicles.<name>]` tables and `network.topology` before the scenario is
+validated; a `[vehicles.<name>]` table the file also gives overrides that vehicle's parameters.
+Link settings (delay, outages, loss) stay in `[network]`.
+"""
+from __future__ import annotations
+
+import random
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
+
+Graph = Literal["line", "ring", "star", "k-nearest", "random"]
+# Initial offsets from the path, the paper's fleet of section 7 generalised: a pattern of 8 start
+# points inside the helix (m), repeated; z starts 4 m below the helix's depth offset.
+_START_X = tuple(5.0 + 0.5 * j for j in range(8))
+_START_Y = tuple(-8.0 - 2.0 * j for j in range(8))
+_START_DZ = 4.0
+
+
+class FleetError(ValueError):
+    """A [fleet] section that cannot make a fleet (the message names the key)."""
+
+
+class FleetSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    n: StrictInt = Field(ge=1)
+    prefix: StrictStr = Field(default="auv", pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")
+    paths: Literal["helices"] = "helices"
+    first_depth: StrictFloat | StrictInt = -12.0
+    depth_spacing: StrictFloat | StrictInt = 3.0
+    graph: Graph = "line"
+    k: StrictInt = Field(default=2, ge=1)
+    p: StrictFloat | StrictInt = Field(default=0.2, ge=0.0, le=1.0)
+    seed: StrictInt = 0
+
+
+def graph_edges(graph: str, n: int, *, k: int = 2, p: float = 0.2, seed: int = 0) -> list[tuple[int, int]]:
+    """Undirected edges (i < j) over vehicles 0..n-1, ordered by their depth offsets."""
+    if graph == "line":
+        return [(i, i + 1) for i in range(n - 1)]
+    if graph == "ring":
+        return [(i, i + 1) for i in range(n - 1)] + ([(0, n - 1)] if n > 2 else [])
+    if graph == "star":
+        return [(0, i) for i in range(1, n)]
+    if graph == "k-nearest":   # on a line of equally spaced helices: the k nearest by offset
+        return sorted({(min(i, j), max(i, j)) for i in range(n)
+                       for j in sorted(range(n), key=lambda j: (abs(j - i), j))[1:k + 1]})
+    if graph == "random":
+        rng = random.Random(seed)
+        edges = {(rng.randrange(i), i) for i in range(1, n)}   # a random tree: connected
+        edges |= {(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < p}
+        return sorted(edges)
+    raise FleetError(f"unknown graph family {graph!r}")
+
+
+def expand_fleet(raw: dict) -> dict:
+    """A scenario's raw tables with its [fleet] section turned into vehicles and a topology."""
+    if "fleet" not in raw:
+        return raw
+    from pydantic import ValidationError
+    table = raw["fleet"]
+    if not isinstance(table, dict):
+        raise FleetError("fleet: expected a table")
+    try:
+        spec = FleetSpec.model_validate(table)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(["fleet", *(str(p) for p in err["loc"])])
+        raise FleetError(f"{where}: {'unknown key' if err['type'] == 'extra_forbidden' else err['msg']}") from None
+    names = [f"{spec.prefix}{i + 1}" for i in range(spec.n)]
+    given = raw.get("vehicles", {})
+    unknown = sorted(set(given) - set(names)) if isinstance(given, dict) else []
+    if unknown:
+        raise FleetError(f"vehicles.{unknown[0]}: not a vehicle of the generated fleet ({names[0]}..{names[-1]})")
+    network = dict(raw.get("network", {}))
+    if "topology" in network:
+        raise FleetError("network.topology: the [fleet] section makes the graph (fleet.graph); give one or the other")
+    vehicles = {}
+    for i, name in enumerate(names):
+        z0 = float(spec.first_depth + spec.depth_spacing * i)
+        j = i % len(_START_X)
+        vehicles[name] = {"z0": z0, "init_x": _START_X[j], "init_y": _START_Y[j], "init_z": z0 + _START_DZ,
+                          **given.get(name, {})}
+    edges = graph_edges(spec.graph, spec.n, k=spec.k, p=float(spec.p), seed=spec.seed)
+    network["topology"] = [[names[a], names[b]] for a, b in edges]
+    out = {key: value for key, value in raw.items() if key != "fleet"}
+    out.update(vehicles=vehicles, network=network)
+    return out
