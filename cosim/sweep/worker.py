@@ -7,10 +7,14 @@ compiled physics, by every case that worker runs.
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import fcntl
 import json
+import os
+import sys
 import tempfile
+import threading
 import traceback
 import zlib
 from dataclasses import dataclass, field
@@ -113,8 +117,22 @@ def _collect(out: Path, payload: CasePayload) -> dict:
     return {name: zlib.compress((out / name).read_bytes(), 3) for name in CASE_FILES if (out / name).is_file()}
 
 
+_exit_guarded = False
+
+
+def _guard_process_exit() -> None:
+    """A worker process that loaded our FMUs ends without C finalisers (pythonfmu 0.7.0 reads
+    freed memory in one at exit, see cosim/cli.py): a Python atexit hook, which runs first."""
+    global _exit_guarded
+    if not _exit_guarded:
+        _exit_guarded = True
+        atexit.register(lambda: (sys.stdout.flush(), sys.stderr.flush(), os._exit(0)))
+
+
 def run_case(payload: CasePayload) -> CaseResult:
     """Run one case; never raises for a failing case (its error comes back in the result)."""
+    if threading.current_thread() is not threading.main_thread():   # a Dask worker's task thread
+        _guard_process_exit()
     from ..run import RunOptions, default_build_dir, run_scenario
     from .cases import code_version, resolve
     if payload.code_version != code_version():

@@ -1,0 +1,140 @@
+"""Benchmark: sweep throughput on a 2-worker Dask LocalCluster against the same cases one after
+another in one process, and the cost per vehicle and step of ring fleets with their peak memory.
+
+Part 1 runs --cases cases of the paper scenario (--stop-time s each, a delay axis) twice: through
+`cpf sweep` (cluster start-up included) and as a loop of the same case function in this process.
+Both sides run warm (FMUs built, physics compiled) and are timed in this run; the ratio is the
+figure (target >= 1.8 on 2 cores).
+Part 2 runs ring fleets of --fleets vehicles (benchmarks/fleet.py, --fleet-time s) with `cpf run`,
+each in its own process, and prints wall time per vehicle and step and the process's peak RSS.
+
+    .venv/bin/python benchmarks/sweep.py [--cases 8] [--stop-time 300] [--fleets 3,10,30,100]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[0] = str(ROOT)   # not benchmarks/: its distributed.py would shadow dask's `distributed`
+
+from benchmarks.fleet import fleet_toml  # noqa: E402
+
+
+def _sweep_file(folder: Path, cases: int, stop_time: float) -> Path:
+    delays = ", ".join(repr(0.5 * i) for i in range(cases))
+    path = folder / "bench-sweep.toml"
+    path.write_text(f'[sweep]\nscenario = "{ROOT / "scenarios" / "paper-fig5.toml"}"\n'
+                    f'set = {{ "run.stop_time" = {stop_time!r}, "run.transient" = 50.0 }}\n'
+                    f'[grid]\n"network.delay" = [{delays}]\n[record]\nevery = 10\n')
+    return path
+
+
+def _cpf(build_dir: Path, *args: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), *args]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(args[:2])} failed:\n{proc.stderr}")
+    return proc
+
+
+def part1(build_dir: Path, cases: int, stop_time: float, workers: int) -> None:
+    from cosim.sweep.cases import expand
+    from cosim.sweep.runner import _payload
+    from cosim.sweep.spec import load_sweep
+    from cosim.sweep.worker import run_case
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        spec = _sweep_file(folder, cases, stop_time)
+        _cpf(build_dir, "run", str(ROOT / "scenarios" / "paper-fig5.toml"), "--set", "run.stop_time=1.0",
+             "--no-plots", "--no-progress", "--out", str(folder / "warm"))   # compiled once, cached
+        sweep = load_sweep(spec)
+        payloads = [_payload(sweep, case, str(build_dir)) for case in expand(sweep)]
+        run_case(payloads[0])   # this process warm too (FMUs loaded once per process)
+        started = time.perf_counter()
+        for payload in payloads:
+            result = run_case(payload)
+            assert result.status == "completed", result.error
+        sequential = time.perf_counter() - started
+        steady = _on_cluster(payloads, workers)
+        started = time.perf_counter()
+        _cpf(build_dir, "sweep", str(spec), "--out", str(folder / "out"), "--workers", str(workers), "--no-progress")
+        cluster = time.perf_counter() - started
+    print(f"part 1: {cases} cases of the paper scenario, {stop_time:g} s each")
+    print(f"  one process, one after another: {sequential:7.2f} s  ({60 * cases / sequential:6.1f} cases/min)")
+    print(f"  {workers}-worker LocalCluster, warm:     {steady:7.2f} s  ({60 * cases / steady:6.1f} cases/min)")
+    print(f"  cpf sweep end to end:           {cluster:7.2f} s  ({60 * cases / cluster:6.1f} cases/min: cluster "
+          "start-up, worker imports and first FMU loads included)")
+    print(f"  throughput ratio, warm cluster / one process: {sequential / steady:.2f}x (target >= 1.8 on 2 cores); "
+          f"end to end: {sequential / cluster:.2f}x")
+
+
+def _on_cluster(payloads, workers: int) -> float:
+    """Seconds for the cases on a LocalCluster whose workers already ran one case each."""
+    from dask.distributed import Client, LocalCluster, wait
+    from cosim.sweep.worker import run_case
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        for address in list(client.scheduler_info()["workers"]):
+            client.submit(run_case, payloads[0], workers=[address], pure=False).result()
+        started = time.perf_counter()
+        futures = client.map(run_case, payloads, pure=False)
+        wait(futures)
+        elapsed = time.perf_counter() - started
+        assert all(f.result().status == "completed" for f in futures)
+    return elapsed
+
+
+def _run_measured(cmd: list[str], out: Path) -> tuple[float, int]:
+    """(the run's own wall time from summary.json, the process's peak RSS in bytes)."""
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"{' '.join(cmd[-8:])} failed:\n{proc.stderr.read().decode()}")
+    wall = json.loads((out / "summary.json").read_text())["wall_time"]
+    return wall, usage.ru_maxrss * 1024   # Linux: kB
+
+
+def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1) -> None:
+    print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process")
+    print("  vehicles   run wall [s]   us per vehicle and step   peak RSS [MiB]")
+    base = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in fleets:
+            scenario = Path(tmp) / f"ring-{n}.toml"
+            scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
+            out = Path(tmp) / f"out-{n}"
+            cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", str(scenario),
+                   "--out", str(out), "--no-plots", "--no-progress"]
+            wall, rss = _run_measured(cmd, out)
+            per = 1e6 * wall / (n * round(stop_time / step))
+            base = base or per
+            print(f"  {n:8d}   {wall:12.2f}   {per:10.1f} ({per / base:4.2f}x of {fleets[0]})   {rss / 2**20:10.0f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", type=int, default=8)
+    ap.add_argument("--stop-time", type=float, default=300.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--fleets", default="3,10,30,100")
+    ap.add_argument("--fleet-time", type=float, default=50.0)
+    ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "bench")
+    ap.add_argument("--skip", choices=["1", "2"], help="skip a part")
+    args = ap.parse_args()
+    if args.skip != "1":
+        part1(args.build_dir, args.cases, args.stop_time, args.workers)
+    if args.skip != "2":
+        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time)
+    sys.stdout.flush()
+    os._exit(0)   # FMUs were loaded in this process (pythonfmu 0.7.0's exit-time fault, see cosim/cli.py)
+
+
+if __name__ == "__main__":
+    main()
