@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from cosim.fmu import load_model  # noqa: E402
+from cosim.fmi import load_model  # noqa: E402
 from cosim.reference import run_reference  # noqa: E402
 from cosim.run import RunOptions, run_scenario  # noqa: E402
 from cosim.scenario import load_scenario  # noqa: E402

@@ -28,8 +28,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-from .fmu import (FmuDescription, FmuError, FmuInstance, IntegratorOptions, check_binary, choose_kind,
-                  kind_label, load_model, nearest_names, read_fmu)
+from .fmi import (FmuDescription, FmuError, IntegratorOptions, check_binary, choose_kind, kind_label,
+                  load_model, nearest_names, read_fmu)
+from .fmi import instantiate as FmuInstance
 from .mapping import CONTRACT_INPUTS, CONTRACT_OUTPUTS
 
 # role -> contract variable -> causality it must have in the FMU

@@ -24,7 +24,7 @@ except ImportError:
 from fmus.build import build_all
 from network.emulator import InProcessNetwork
 
-from .fmu import load_model
+from .fmi import load_model
 from .engine.master import Master, MasterOptions
 from .engine.recorder import NetworkLog, ResultsRecorder
 from .scenario import Catalog, build_system, load_scenario
@@ -178,7 +178,7 @@ def _placement(scn, dist: DistributedRun) -> tuple[dict[str, list[str]], dict[st
 def _initial_position(sv, extract_dir: Path) -> dict[str, float]:
     """NED position of a split vehicle at t = 0, read from its own FMU through the mapping
     (the path follower starts gamma at the closest path point)."""
-    from .fmu import FmuInstance
+    from .fmi import instantiate as FmuInstance
     inst = FmuInstance(load_model(sv.fmu, extract_dir), "initial-position-probe")
     try:
         inst.set_start(sv.parameters)
@@ -239,7 +239,7 @@ def _warn_if_cold(models) -> None:
 def _warn_direct_feedthrough(scn) -> None:
     """A vehicle FMU declaring contract outputs that depend on its inputs at the same instant."""
     from .check import direct_feedthrough_warnings
-    from .fmu import read_fmu
+    from .fmi import read_fmu
     from .mapping import CONTRACT_OUTPUTS
     for vehicle, sv in scn.split.items():
         outputs = {c: sv.mapping[c].variable for c in CONTRACT_OUTPUTS}

@@ -19,7 +19,7 @@ from typing import Any, Mapping, Sequence
 from fmus.physics.coordination import LAWS
 from network.schedule import NetworkConfigError, NetworkPlan, plan_from_config
 
-from .fmu import ModelInfo
+from .fmi import ModelInfo
 from .engine.system import Connection, InstanceSpec, Publication, Subscription, System
 
 SECTIONS = ("run", "coordination", "network", "vehicle_defaults", "vehicles")
@@ -265,7 +265,7 @@ def _split_vehicle(source: Path, name: str, table: Mapping, catalog: "Catalog", 
             model = catalog.load(path)
         except (OSError, ValueError) as exc:
             raise _err(source, f"{where}.vehicle", str(exc)) from None
-    from .fmu import INTEGRATOR_KEYS
+    from .fmi import INTEGRATOR_KEYS
     integrator = {k for k in INTEGRATOR_KEYS if k in params and k not in model.variables}
     if integrator and model.kind != "me":
         raise _err(source, f"{where}.vehicle_parameters.{sorted(integrator)[0]}",

@@ -11,7 +11,8 @@ import fmpy
 import pytest
 
 from cosim.check import CheckReport, check_fmu, format_report, load_mapping
-from cosim.fmu import FmuInstance, check_causality, load_model, read_fmu
+from cosim.fmi import check_causality, load_model, read_fmu
+from cosim.fmi import instantiate as FmuInstance
 from fmus.external.build_c import build_c_vehicle
 from tests.test_fmu_kinds import build_decay, build_decay3
 

@@ -368,7 +368,7 @@ RACE = """
 import sys, time
 from pathlib import Path
 from cosim.engine.distributed import fmu_cache_path
-from cosim.fmu import load_model
+from cosim.fmi import load_model
 fmu, root, go = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
 while not go.exists():
     time.sleep(0.0005)

@@ -1,4 +1,4 @@
-"""FMI kinds in the master's FMU layer (cosim/fmu.py): FMI 2.0 co-simulation and model exchange
+"""FMI kinds in the master's FMU layer (cosim/fmi/): FMI 2.0 co-simulation and model exchange
 (integrated by the instance with fixed-step RK4) and FMI 3.0 co-simulation, on FMUs that
 pythonfmu did not make: the C vehicle (fmus/external/build_c.py) and two tiny C FMUs built here
 with gcc against fmpy's FMI headers:
@@ -25,7 +25,8 @@ import fmpy
 import numpy as np
 import pytest
 
-from cosim.fmu import FmuError, FmuInstance, IntegratorOptions, load_model
+from cosim.fmi import FmuError, FmuInstance, IntegratorOptions, instantiate, load_model
+from cosim.fmi.fmi2 import Fmi2CoSimulation, Fmi2ModelExchange
 from cosim.engine.master import Master, MasterOptions
 from cosim.engine.system import InstanceSpec, System
 from fmus.external.build_c import build_c_vehicle
@@ -441,7 +442,7 @@ def manoeuvre(t: float) -> list[float]:
 
 def run_instance(model, name: str, stop: float, h: float, options: IntegratorOptions | None = None,
                  start: dict | None = None) -> np.ndarray:
-    inst = FmuInstance(model, name, options)
+    inst = instantiate(model, name, options)
     try:
         inst.set_start(start or {})
         inst.initialize(0.0, stop)
@@ -517,7 +518,7 @@ def test_c_vehicle_me_error_names_instance_time_and_fmu_message(vehicle_fmus, wo
     """The C vehicle itself returns fmi2Error for a non-finite derivative: the run stops at that
     step with the instance name, the communication time and the FMU's own message."""
     model = load_model(vehicle_fmus["me"], work / "x")
-    inst = FmuInstance(model, "ext_auv")
+    inst = instantiate(model, "ext_auv")
     try:
         inst.initialize(0.0, 10.0)
         set_ = inst.real_setter(["thrust"])
@@ -549,9 +550,10 @@ def test_both_kinds_prefer_co_simulation_unless_asked(decay_fmu, work):
     assert cs.kinds == me.kinds == ("cs", "me")
     assert (cs.kind, me.kind) == ("cs", "me")
     assert me.states == ("x",) and me.n_event_indicators == 1 and cs.n_event_indicators == 0
-    a, b = FmuInstance(cs, "a"), FmuInstance(me, "b")
+    a, b = instantiate(cs, "a"), instantiate(me, "b")
     try:
-        assert type(a).__name__ == "_Fmi2CoSimulation" and type(b).__name__ == "_Fmi2ModelExchange"
+        assert type(a) is Fmi2CoSimulation and type(b) is Fmi2ModelExchange
+        assert isinstance(a, FmuInstance) and isinstance(b, FmuInstance)   # the master's protocol
     finally:
         a.close()
         b.close()
@@ -663,7 +665,7 @@ def test_fmi3_float32_variables_mixed_with_float64(decay3_fmu, work):
     """Float32 inputs and outputs go through the same getters and setters as Float64 ones, each
     type in its own fmi3Get/SetFloat32|64 call, in the order asked for."""
     model = load_model(decay3_fmu, work / "x")
-    inst = FmuInstance(model, "d3f")
+    inst = instantiate(model, "d3f")
     try:
         inst.initialize(0.0, 2.0)
         get, set_inputs = inst.real_getter(["x32", "x", "u32"]), inst.real_setter(["u32", "u"])
@@ -680,7 +682,7 @@ def test_fmi3_float32_variables_mixed_with_float64(decay3_fmu, work):
 
 def test_fmi3_boolean_input_and_error_with_fmu_message(decay3_fmu, work):
     model = load_model(decay3_fmu, work / "x")
-    inst = FmuInstance(model, "d3")
+    inst = instantiate(model, "d3")
     try:
         inst.set_start({"t_fail": 0.75})
         inst.initialize(0.0, 2.0)

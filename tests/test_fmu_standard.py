@@ -180,7 +180,7 @@ def run_in_fmpy(model, step: float, n_steps: int, start: Mapping[str, object], o
     libcosim_time_grid=True passes t_k = k*ns/1e9 and h_k = t_{k+1} - t_k exactly as libcosim
     does (results must then be bit-identical); False passes t_k = k*step, h = step, as our
     master does (DESIGN.md: t_k = k*h)."""
-    from cosim.fmu import FmuInstance
+    from cosim.fmi import instantiate as FmuInstance
 
     ns = _step_ns(step)
     fmu = FmuInstance(model, name)
@@ -205,7 +205,7 @@ def run_in_fmpy(model, step: float, n_steps: int, start: Mapping[str, object], o
 @pytest.fixture(scope="module")
 def models(build_dir, fmu_paths):
     """Models extracted where the CLI extracts them, so the numba cache is shared."""
-    from cosim.fmu import load_model
+    from cosim.fmi import load_model
     return {name: load_model(path, Path(build_dir) / "extracted") for name, path in fmu_paths.items()}
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.fmu import load_model
+from cosim.fmi import load_model
 from cosim.engine.master import Master, MasterOptions
 from cosim.engine.recorder import NetworkLog, ResultsRecorder
 from cosim.scenario import build_system, load_scenario

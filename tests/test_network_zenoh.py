@@ -493,7 +493,7 @@ def test_cosim_equals_the_reference_with_loss_jitter_periods_and_freshness(cpf, 
     """The whole co-simulation (FMUs, master, Zenoh emulator, ports) and the monolithic
     reference agree byte for byte on results.csv under the new message semantics, and
     network.csv holds exactly plan.decide's decisions."""
-    from cosim.fmu import load_model
+    from cosim.fmi import load_model
     from cosim.reference import run_reference
     from cosim.scenario import load_scenario
 

@@ -112,7 +112,7 @@ def test_network_log_matches_the_schedule(paper_run):
 def test_cosim_equals_the_monolithic_run_of_the_same_physics(paper_run, fmu_paths, build_dir, tmp_path):
     """FMI and Zenoh change nothing: the monolithic reference (same physics functions, same
     step semantics, no FMUs, no network) writes a byte-identical results.csv."""
-    from cosim.fmu import load_model
+    from cosim.fmi import load_model
     from cosim.reference import run_reference
     from cosim.scenario import load_scenario
     from tests.conftest import ROOT

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.fmu import FmuError, load_model
+from cosim.fmi import FmuError, load_model
 from cosim.engine.master import Master, MasterOptions
 from cosim.engine.system import Connection, InstanceSpec, System
 from fmus.physics import params as P

@@ -9,6 +9,8 @@ One macro step k (t_k = k h, an integer counter; time is never accumulated):
   4. the other instances get their inputs (Jacobi);
   5. record the row for t_k;  6. doStep(t_k, h) on every instance.
 The master knows FMUs, connections and time; the network knows messages and links.
+It drives instances through the `FmuInstance` protocol, made by an instance factory
+(default: real FMUs, loaded from `extract_dir`; a test passes fakes).
 A part of a System hosted in another process (a `cpf node`) also sends the outputs other
 parts need (`signals.export`: state outputs after 1, feed-through outputs right after their
 instance is read in 3) and waits for the ones it needs (`signals.fetch`) before it sets the
@@ -21,8 +23,25 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Protocol, Sequence
 
-from ..fmu import FmuInstance, ModelInfo, load_model
-from .system import RemoteGroup, System, feedthrough_order
+from ..fmi import FmuInstance, ModelInfo, instantiate, load_model
+from .grid import StepGrid
+from .system import InstanceSpec, RemoteGroup, System, feedthrough_order
+
+# Makes the instance an InstanceSpec names (its fmu, its name); start values are the master's.
+InstanceFactory = Callable[[InstanceSpec], FmuInstance]
+
+
+def fmu_factory(extract_dir: Path, models: Mapping[Path, ModelInfo] | None = None) -> InstanceFactory:
+    """Real FMU instances, each FMU loaded once (from `models` when it is there, else
+    extracted into `extract_dir`)."""
+    cache = dict(models or {})
+
+    def make(spec: InstanceSpec) -> FmuInstance:
+        path = Path(spec.fmu)
+        if path not in cache:
+            cache[path] = load_model(path, extract_dir)
+        return instantiate(cache[path], spec.name)
+    return make
 
 
 class Network(Protocol):
@@ -42,7 +61,7 @@ class Signals(Protocol):
 @dataclass(frozen=True)
 class MasterOptions:
     step: float                      # communication step h, s
-    stop_time: float                 # s; the run has round(stop_time / h) steps
+    stop_time: float                 # s; a whole number of steps (cosim.engine.grid)
     extract_dir: Path                # where FMUs are unpacked (persistent)
     progress: bool = True
     trace: Callable[[str, str, int], None] | None = None   # (event, instance, step): for tests
@@ -50,30 +69,26 @@ class MasterOptions:
 
 class Master:
     def __init__(self, system: System, options: MasterOptions, network: Network | None,
-                 recorder, models: Mapping[Path, ModelInfo] | None = None, signals: Signals | None = None):
+                 recorder, models: Mapping[Path, ModelInfo] | None = None, signals: Signals | None = None,
+                 instances: InstanceFactory | None = None):
+        """`models`: FMUs already loaded, for the default factory; `instances`: the factory
+        (default: fmu_factory(options.extract_dir, models))."""
         self.system, self.options, self.network, self.recorder = system, options, network, recorder
         self.signals = signals
         if (system.exports or system.imports) and signals is None:
             raise ValueError("this System exchanges outputs with other parts: the master needs `signals`")
-        self.n_steps = int(round(options.stop_time / options.step))
-        if abs(self.n_steps * options.step - options.stop_time) > 1e-9 * max(1.0, options.stop_time):
-            raise ValueError(f"stop_time {options.stop_time} s is not a whole number of steps of {options.step} s")
+        self.grid = StepGrid.from_stop_time(options.stop_time, options.step)
+        self.n_steps = self.grid.n_steps
         self.steps_done = 0
         self.last_exchanged = -1  # last step whose values went to the network
         self._stop_requested = False
         self.instances: dict[str, FmuInstance] = {}
-        self._models = dict(models or {})
+        self._make = instances or fmu_factory(options.extract_dir, models)
 
     # -- set-up -------------------------------------------------------------------------
-    def _model(self, path: Path) -> ModelInfo:
-        path = Path(path)
-        if path not in self._models:
-            self._models[path] = load_model(path, self.options.extract_dir)
-        return self._models[path]
-
     def setup(self) -> None:
         for spec in self.system.instances:
-            inst = FmuInstance(self._model(spec.fmu), spec.name)
+            inst = self._make(spec)
             self.instances[spec.name] = inst
             inst.set_start(spec.start)
         for inst in self.instances.values():

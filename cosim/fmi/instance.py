@@ -1,0 +1,117 @@
+"""The surface every FMU instance offers the master, and what the drivers share.
+
+`FmuInstance` is the protocol the master depends on (a fake with the same methods runs in
+its tests); `InstanceBase` holds the drivers' common plumbing: errors that carry the
+instance name, the simulation time and the FMU's log, and variable look-ups.
+"""
+from __future__ import annotations
+
+from typing import Callable, Collection, Mapping, Protocol, Sequence, runtime_checkable
+
+from .description import Variable, nearest_names
+from .integrators import IntegratorOptions
+from .loading import ModelInfo
+from .log import LOG, status_name
+
+
+class FmuError(RuntimeError):
+    """An FMU failed: carries the instance name, simulation time and the FMU's log."""
+
+    def __init__(self, instance: str, time: float | None, what: str, log: Sequence[str] = ()):
+        self.instance, self.time, self.what, self.log = instance, time, what, tuple(log)
+        at = f" at t = {time:.6g} s" if time is not None else ""
+        detail = ("\n  FMU log:\n    " + "\n    ".join(self.log)) if self.log else ""
+        super().__init__(f"FMU instance '{instance}'{at}: {what}{detail}")
+
+
+@runtime_checkable
+class FmuInstance(Protocol):
+    """One instantiated FMU with batched value access, whatever its kind and FMI version.
+
+    The getters and setters are built once (at wiring) and called every step."""
+    name: str
+
+    def set_start(self, values: Mapping[str, object]) -> None: ...
+
+    def initialize(self, start_time: float, stop_time: float) -> None: ...
+
+    def real_getter(self, names: Sequence[str]) -> Callable[[], Sequence[float]]: ...
+
+    def real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]: ...
+
+    def boolean_setter(self, names: Sequence[str]) -> Callable[[Sequence[bool]], None]: ...
+
+    def do_step(self, time: float, step: float) -> None: ...
+
+    def close(self) -> None:
+        """Terminate and free; never raises (called on every exit path)."""
+
+
+class InstanceBase:
+    """What every driver shares: the model, the name, errors and variable look-ups."""
+
+    def __init__(self, model: ModelInfo, name: str, options: IntegratorOptions | None = None):
+        self.model, self.name = model, name
+        self.options = options or IntegratorOptions()
+        self._time: float | None = None
+        self._fmu = None
+        LOG.clear(name)
+
+    def _call(self, what: str, fn: Callable):
+        try:
+            return fn()
+        except FmuError:
+            raise
+        except Exception as exc:
+            raise FmuError(self.name, self._time, f"{what} failed ({exc})", LOG.recent(self.name)) from None
+
+    def _fail(self, what: str, time: float | None = None) -> FmuError:
+        return FmuError(self.name, self._time if time is None else time, what, LOG.recent(self.name))
+
+    def _check(self, status: int, what: str) -> None:
+        if status > 1:  # Discard, Error, Fatal
+            raise self._fail(f"{what} returned {status_name(status)}")
+
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.model.variables[name]
+        except KeyError:
+            near = nearest_names(self.model, name)
+            raise KeyError(f"FMU instance '{self.name}' ({self.model.path.name}) has no variable "
+                           f"'{name}'{'; nearest: ' + ', '.join(near) if near else ''}") from None
+
+    def _refs(self, names: Sequence[str], types: Collection[str], what: str) -> list[int]:
+        refs = []
+        for n in names:
+            var = self.variable(n)
+            if var.type not in types:
+                raise ValueError(f"FMU instance '{self.name}' ({self.model.path.name}): variable '{n}' is "
+                                 f"{var.type}, the {what} needs {' or '.join(sorted(types))}")
+            refs.append(var.value_reference)
+        return refs
+
+    def _group_start(self, values: Mapping[str, object]) -> dict[str, tuple[list[int], list]]:
+        by_type: dict[str, tuple[list[int], list]] = {}
+        for name, value in values.items():
+            var = self.variable(name)
+            refs, vals = by_type.setdefault(var.type, ([], []))
+            refs.append(var.value_reference)
+            vals.append(value)
+        return by_type
+
+    def _raw(self, fname: str):
+        """Hot path: a raw ctypes function (fmpy's per-call wrapper costs more than the call)
+        and the component; callers check the status themselves."""
+        return self._fmu._functions[fname], self._fmu.component
+
+    def close(self) -> None:
+        """Terminate and free; never raises (called on every exit path)."""
+        fmu = self._fmu
+        if fmu is None:
+            return
+        for fn in (fmu.terminate, fmu.freeInstance):
+            try:
+                fn()
+            except Exception:
+                pass
+        self._fmu = None
