@@ -1,4 +1,5 @@
-"""The master's execution order within a macro step, and what it implies for the numbers."""
+"""The master's execution order within a macro step on the real paper FMUs, and what it implies
+for the numbers (the same order on fake instances, in milliseconds: tests/test_master_order.py)."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""The master algorithm: fixed-step lockstep over FMI 2.0 co-simulation FMUs.
+"""The master algorithm: fixed-step lockstep over FMU instances (any kind cosim.fmi drives).
 
 One macro step k (t_k = k h, an integer counter; time is never accumulated):
   1. read the outputs of every instance at t_k (one batched fmi2GetReal each);
