@@ -2,27 +2,17 @@
 from __future__ import annotations
 
 import argparse
-import os
+import dataclasses
 import sys
+import traceback
 import time
 from pathlib import Path
 from typing import Sequence
 
 
-def _hard_exit(code: int) -> None:
-    """Exit without running C library finalisers.
-
-    pythonfmu 0.7.0's export library runs a destructor at process exit
-    (finalizePythonInterpreter) that reads freed memory (valgrind: invalid read of a
-    block freed in __run_exit_handlers); glibc then aborts in about one run of three.
-    Everything is written and closed before we get here.
-    """
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (BrokenPipeError, OSError):  # e.g. `cpf run ... | head`: nothing left to tell
-            pass
-    os._exit(code)
+def _default(options_class, name: str):
+    """A default as its option dataclass defines it (the one place it is written)."""
+    return next(f.default for f in dataclasses.fields(options_class) if f.name == name)
 
 
 def _cmd_build(args) -> int:
@@ -37,7 +27,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .run import DistributedRun, RunOptions, run_scenario
+    from .engine.distributed import DistributedOptions
+    from .run import RunOptions, run_scenario
     from .scenario import ScenarioError
     scenario = Path(args.scenario)
     out = Path(args.out) if args.out else Path("out") / scenario.stem
@@ -50,7 +41,7 @@ def _cmd_run(args) -> int:
         if args.window < 1:
             print(f"cpf run: --window must be >= 1 step, got {args.window}", file=sys.stderr)
             return 2
-        distributed = DistributedRun(nodes=max(args.spawn_local or 0, args.nodes), spawn_local=spawn,
+        distributed = DistributedOptions(nodes=max(args.spawn_local or 0, args.nodes), spawn_local=spawn,
                                      listen=args.listen, step_timeout=args.step_timeout,
                                      join_timeout=args.join_timeout, zenoh_config=args.zenoh_config,
                                      deployment=args.deployment, window=args.window)
@@ -123,9 +114,9 @@ def _cmd_theory(args) -> int:
 
 
 def _cmd_node(args) -> int:
-    from .engine.node import serve
-    return serve(args.connect, args.listen, args.run_id, args.name, args.build_dir, wait=args.wait,
-                 config_file=args.zenoh_config)
+    from .engine.node import NodeOptions, serve
+    return serve(NodeOptions(tuple(args.connect), args.run_id, args.name, args.build_dir, listen=tuple(args.listen),
+                             wait=args.wait, zenoh_config=args.zenoh_config))
 
 
 def _cmd_monitor(args) -> int:
@@ -154,7 +145,9 @@ def _cmd_monitor(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    from .run import default_build_dir
+    from .engine.distributed import DistributedOptions as D
+    from .engine.node import NodeOptions
+    from .run import RunOptions, default_build_dir
     p = argparse.ArgumentParser(prog="cpf", description=__doc__)
     p.add_argument("--build-dir", type=Path, default=default_build_dir(),
                    help="where FMUs are built and unpacked (default: $CPF_BUILD_DIR or ~/.cache/cpf-cosim/build)")
@@ -171,9 +164,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
     r.add_argument("--run-id", help="key-space name of this run (default: scenario name + random)")
-    r.add_argument("--network-sessions", choices=["shared", "per-port"], default="shared",
-                   help="in-process runs: ports on the emulator's Zenoh session (default) or one session "
-                        "each, every message over TCP loopback")
+    r.add_argument("--network-sessions", choices=["shared", "per-port"],
+                   default=_default(RunOptions, "network_sessions"),
+                   help="in-process runs: ports on the emulator's Zenoh session (shared) or one session "
+                        "each, every message over TCP loopback (default: %(default)s)")
     r.add_argument("--distributed", action="store_true", help="host the FMUs in `cpf node` processes")
     r.add_argument("--spawn-local", type=int, nargs="?", const=-1, default=None, metavar="N",
                    help="start the nodes on this machine (N of them, or those of --deployment)")
@@ -184,11 +178,13 @@ def parser() -> argparse.ArgumentParser:
                    help="wait for N nodes named node1..nodeN started by hand (see `cpf node`)")
     r.add_argument("--listen", help="master endpoint for nodes, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:<free>)")
     r.add_argument("--zenoh-config", type=Path, help="Zenoh configuration file (TLS, authentication, access control)")
-    r.add_argument("--step-timeout", type=float, default=10.0, help="s a node may take for one step")
-    r.add_argument("--window", type=int, default=32, metavar="N",
+    r.add_argument("--step-timeout", type=float, default=_default(D, "step_timeout"),
+                   help="s a node may take for one step (default: %(default)s)")
+    r.add_argument("--window", type=int, default=_default(D, "window"), metavar="N",
                    help="distributed: steps the master commands ahead of the last complete one, capped at "
-                        "the network's minimum delay (1 = wait for every node at every step)")
-    r.add_argument("--join-timeout", type=float, default=60.0, help="s to wait for every node to join")
+                        "the network's minimum delay (1 = wait for every node at every step; default: %(default)s)")
+    r.add_argument("--join-timeout", type=float, default=_default(D, "join_timeout"),
+                   help="s to wait for every node to join and get ready (default: %(default)s)")
     r.set_defaults(fn=_cmd_run)
     n = sub.add_parser("node", help="host FMU instances of a distributed run")
     n.add_argument("--connect", action="append", default=[], required=True, metavar="ENDPOINT",
@@ -197,7 +193,8 @@ def parser() -> argparse.ArgumentParser:
     n.add_argument("--run-id", required=True)
     n.add_argument("--name", required=True, help="node name, node1..nodeN")
     n.add_argument("--zenoh-config", type=Path)
-    n.add_argument("--wait", type=float, default=60.0, help="s to wait for the master before giving up")
+    n.add_argument("--wait", type=float, default=_default(NodeOptions, "wait"),
+                   help="s to wait for the master before giving up (default: %(default)s)")
     n.set_defaults(fn=_cmd_node)
     c = sub.add_parser("check-fmu", help="check an FMU: FMI kind, platforms, contract variables, a few steps")
     c.add_argument("fmu")
@@ -226,6 +223,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    from .exit import hard_exit
     args = parser().parse_args(argv)
     try:
         code = args.fn(args)
@@ -233,7 +231,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         code = 130
     except BrokenPipeError:  # the reader of our output went away; the work itself is done
         code = 0
-    _hard_exit(code)
+    except Exception:   # a bug: say where, then exit as any failure (never through C finalisers)
+        traceback.print_exc()
+        code = 1
+    hard_exit(code)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import numpy as np
 from fmus.physics import closed_loop as cl
 from fmus.physics.coordination import LAWS, reference_speed
 
+from .engine.grid import StepGrid
 from .engine.recorder import ResultsRecorder
 from .scenario import Scenario, coordination_instance
 
@@ -54,8 +55,9 @@ def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
     picks = [cl.OUTPUT_NAMES.index(var) for var in scn.record]
     i_gamma = cl.OUTPUT_NAMES.index("gamma")
     columns = [c for n in names for c in [*(f"{n}.{v}" for v in scn.record), f"{coordination_instance(n)}.v_r"]]
-    n_steps = int(round(scn.stop_time / scn.step))
-    recorder = ResultsRecorder(Path(results_csv), columns, n_steps + 1)
+    grid = StepGrid.from_stop_time(scn.stop_time, scn.step)
+    n_steps = grid.n_steps
+    recorder = ResultsRecorder(Path(results_csv), columns, grid.n_rows)
     try:
         for k in range(n_steps + 1):
             gammas = {n: outs[n][i_gamma] for n in names}
@@ -66,7 +68,7 @@ def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
                     deliver = scn.plan.decide(src, link.dst, k)
                     if deliver is not None:
                         inbox[(src, link.dst)].pending.append((deliver, k, gammas[src]))
-            row = [k * scn.step]
+            row = [grid.time(k)]
             v_r = {}
             for dst in names:
                 seen = [inbox[(src, dst)].present(k) for src in sources[dst]]
@@ -76,7 +78,7 @@ def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
             recorder.append(row)
             if k < n_steps:
                 for n in names:
-                    ys[n] = cl.step(ys[n], v_r[n], scn.step, setups[n])
+                    ys[n] = cl.step(ys[n], v_r[n], grid.step, setups[n])
                     outs[n] = cl.outputs(ys[n], v_r[n], setups[n])
     finally:
         recorder.close()

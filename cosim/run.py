@@ -9,24 +9,22 @@ import json
 import os
 import secrets
 import signal
-import sys
 import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
-
 from fmus.build import build_all
 from network.emulator import InProcessNetwork
 
-from .fmu import load_model
-from .engine.master import Master, MasterOptions
+from .engine.distributed import DistributedOptions
+from .engine.driver import Driver, InProcessDriver
+from .engine.grid import StepGrid
+from .engine.master import MasterOptions
 from .engine.recorder import NetworkLog, ResultsRecorder
+from .exit import before_loading_fmus
+from .fmu import load_model
 from .scenario import Catalog, build_system, load_scenario
 from .summary import summarize
 
@@ -36,27 +34,15 @@ def default_build_dir() -> Path:
 
 
 @dataclass(frozen=True)
-class DistributedRun:
-    """Where the instances live: vehicles round-robin over `nodes` node processes."""
-    nodes: int
-    spawn_local: bool = True                  # start the nodes here, else wait for them
-    listen: str | None = None                 # master endpoint; default tcp/127.0.0.1:<free port>
-    step_timeout: float = 10.0                # s a node may take for one step
-    join_timeout: float = 60.0                # s to wait for every node
-    zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
-    deployment: Path | None = None            # node -> vehicles / instances file; default round-robin
-    window: int = 32                          # steps commanded ahead (1 = wait for every step)
-
-
-@dataclass(frozen=True)
 class RunOptions:
+    """`cpf run`: the CLI reads its defaults here."""
     out_dir: Path
     build_dir: Path
     overrides: tuple[str, ...] = ()
     progress: bool = True
     plots: bool = True
     run_id: str | None = None
-    distributed: DistributedRun | None = None
+    distributed: DistributedOptions | None = None   # None: every FMU in this process
     network_sessions: str = "shared"          # in-process: see network.emulator.InProcessNetwork
 
 
@@ -68,104 +54,20 @@ class RunOutcome:
 
 
 @contextmanager
-def _stop_on_sigint(master: Master):
-    """Ctrl-C stops the master at a step boundary: a KeyboardInterrupt raised inside an
+def _stop_on_sigint(driver: Driver):
+    """Ctrl-C stops the driver at a step boundary: a KeyboardInterrupt raised inside an
     FMU's Python code would surface as an FMU failure instead."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: master.request_stop())
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: driver.request_stop())
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
 
 
-class _Driver:
-    """Whichever master ran the steps (in-process or distributed), for the summary."""
-
-    def __init__(self, master: Master):
-        self.current = master
-
-
-def _write_meta(meta: dict, out: Path, run_id: str, endpoint: str) -> None:
-    # Where to watch the run live (cpf monitor, or any Zenoh subscriber).
-    meta.update(run_id=run_id, zenoh_endpoint=endpoint)
-    (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
-
-
-def _run_in_process(driver: _Driver, scn, netlog, run_id: str, meta: dict, out: Path, sessions: str) -> None:
-    master = driver.current
-    with _stop_on_sigint(master), InProcessNetwork(run_id, scn.plan, netlog, sessions=sessions) as network:
-        meta["network_sessions"] = sessions
-        _write_meta(meta, out, run_id, network.endpoint)
-        master.network = network
-        master.setup()
-        try:
-            master.run()
-        except BaseException:
-            try:  # log the messages already sent, but never mask the real error
-                network.drain(master.last_exchanged, timeout=2.0)
-            except Exception:
-                pass
-            raise
-        network.drain(master.last_exchanged)
-
-
-def _run_distributed(driver: _Driver, scn, system, fmus, recorder, netlog, run_id: str, meta: dict,
-                     out: Path, options: "RunOptions") -> None:
-    import zenoh
-
-    from network.emulator import Emulator
-    from network.zenoh_config import free_tcp_port, loopback_endpoint, session_config
-
-    from .engine.distributed import DistributedMaster, DistributedOptions, reap, spawn_nodes
-
-    dist = options.distributed
-    endpoint = dist.listen or loopback_endpoint(free_tcp_port())
-    vehicles, placement = _placement(scn, dist)
-    procs = []
-    if dist.zenoh_config is not None:
-        config = zenoh.Config.from_file(str(dist.zenoh_config))
-        config.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    else:   # a peer: it routes between its client nodes
-        config = session_config("peer", listen=[endpoint])
-    with zenoh.open(config) as session:
-        emulator = Emulator(session, run_id, scn.plan, scn.plan.nodes, netlog)
-        dmaster = DistributedMaster(session, run_id, system, placement, scn.plan, emulator, recorder,
-                                    DistributedOptions(scn.step, scn.stop_time, dist.step_timeout, dist.join_timeout,
-                                                       options.progress, dist.window),
-                                    freshness_steps=scn.plan.freshness_steps)
-        driver.current = dmaster
-        _write_meta(meta, out, run_id, endpoint)
-        meta["nodes"] = {n: list(v) for n, v in vehicles.items()}
-        meta["instances"] = placement
-        meta["window"] = dmaster.window
-        (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
-        try:
-            if dist.spawn_local:
-                procs = spawn_nodes(list(placement), endpoint, run_id, options.build_dir, dist.zenoh_config)
-            else:   # the user starts them: say how
-                where = endpoint.replace("0.0.0.0", "<this host>").replace("[::]", "<this host>")
-                print(f"cpf run: waiting up to {dist.join_timeout:g} s for node(s) {', '.join(placement)} of run "
-                      f"'{run_id}'; start each with: cpf node --connect {where} --run-id {run_id} --name NODE",
-                      file=sys.stderr, flush=True)
-            with _stop_on_sigint(dmaster):
-                dmaster.join()
-                try:
-                    dmaster.run()
-                finally:
-                    try:  # every sent message into network.csv
-                        emulator.pump(until_step=dmaster.last_exchanged + scn.plan.min_delay_steps, timeout=2.0)
-                    except Exception:
-                        pass
-        finally:
-            dmaster.close()
-            emulator.close()
-            reap(procs)
-
-
-def _placement(scn, dist: DistributedRun) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+def _placement(scn, dist: DistributedOptions) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
     """(what each node hosts as the deployment names it, the FMU instances of each node)."""
     from .engine.distributed import load_deployment, place_instances, placement_round_robin
     from .scenario import instances_of_vehicles
@@ -247,43 +149,84 @@ def _warn_direct_feedthrough(scn) -> None:
             print(f"cpf: warning: vehicle {vehicle}: {warning}", file=sys.stderr, flush=True)
 
 
-def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
-    fmus, models_by_name, scn, system = load_run(scenario_path, options.build_dir, options.overrides)
+def _driver(scn, system, grid: StepGrid, placement, models, recorder, netlog, run_id: str,
+            options: RunOptions) -> Driver:
+    """The one driver of this run, its network up (so its endpoint is known)."""
     extract_dir = Path(options.build_dir) / "extracted"
-    used = {Path(spec.fmu) for spec in system.instances}
-    _warn_if_cold([m for m in models_by_name.values() if m.path in used])
-    _warn_direct_feedthrough(scn)
-    if options.distributed is not None and options.distributed.deployment is not None:
-        from .engine.distributed import split_system
-        try:   # bad input: before the run
-            split_system(system, _placement(scn, options.distributed)[1])
-        except ValueError as exc:
-            deployment = str(options.distributed.deployment)
-            raise ValueError(str(exc) if str(exc).startswith(deployment) else f"{deployment}: {exc}") from None
+    if options.distributed is None:
+        network = InProcessNetwork(run_id, scn.plan, netlog, sessions=options.network_sessions)
+        try:
+            return InProcessDriver(system, MasterOptions(step=grid.step, stop_time=scn.stop_time,
+                                                         extract_dir=extract_dir, progress=options.progress),
+                                   network, recorder, models)
+        except BaseException:
+            network.close()
+            raise
+    from .engine.distributed import DistributedMaster
+    return DistributedMaster(run_id, system, placement[1], scn.plan, netlog, recorder,
+                             grid, options.distributed, build_dir=options.build_dir, progress=options.progress,
+                             freshness_steps=scn.plan.freshness_steps)
 
-    out = Path(options.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+
+def _checked_placement(scn, system, dist: DistributedOptions | None):
+    """(deployment entries, instances of each node), or None in process.  A bad deployment
+    file is bad input: said before the run, naming the file."""
+    if dist is None:
+        return None
+    from .engine.distributed import split_system
+    try:
+        placement = _placement(scn, dist)
+        if dist.deployment is not None:
+            split_system(system, placement[1])
+    except ValueError as exc:
+        deployment = str(dist.deployment)
+        if dist.deployment is None or str(exc).startswith(deployment):
+            raise
+        raise ValueError(f"{deployment}: {exc}") from None
+    return placement
+
+
+def _run_meta(scn, placement, options: RunOptions) -> dict:
+    """run.json: what is run, and (added once the driver is up) where to watch it."""
     meta = {"scenario": str(scn.source), "title": scn.name, "vehicles": list(scn.vehicles),
             "step": scn.step, "stop_time": scn.stop_time, "overrides": list(options.overrides),
             "paths": {v: {p: float(start[p]) for p in ("c1", "c2", "T", "phi_d", "z0") if p in start}
                       for v, start in scn.vehicles.items()}}
+    if placement is not None:   # the nodes as the deployment names them
+        meta["nodes"] = {n: list(v) for n, v in placement[0].items()}
+    return meta
 
-    master_options = MasterOptions(step=scn.step, stop_time=scn.stop_time, extract_dir=extract_dir,
-                                   progress=options.progress)
-    columns = [f"{i}.{v}" for i, v in system.record]
-    n_rows = int(round(scn.stop_time / scn.step)) + 1
-    recorder = ResultsRecorder(out / "results.csv", columns, n_rows)
-    netlog = NetworkLog(out / "network.csv", scn.step)
+
+def _drive(driver: Driver) -> None:
+    with _stop_on_sigint(driver):
+        driver.setup()
+        driver.run()
+
+
+def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
+    fmus, models_by_name, scn, system = load_run(scenario_path, options.build_dir, options.overrides)
+    used = {Path(spec.fmu) for spec in system.instances}
+    _warn_if_cold([m for m in models_by_name.values() if m.path in used])
+    _warn_direct_feedthrough(scn)
+    placement = _checked_placement(scn, system, options.distributed)
+    grid = StepGrid.from_stop_time(scn.stop_time, scn.step)
+
+    out = Path(options.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = _run_meta(scn, placement, options)
+    recorder = ResultsRecorder(out / "results.csv", [f"{i}.{v}" for i, v in system.record], grid.n_rows)
+    netlog = NetworkLog(out / "network.csv", grid.step)
     run_id = options.run_id or f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
     models = {fmus[name]: model for name, model in models_by_name.items()}
-    master = Master(system, master_options, None, recorder, models)
-    driver = _Driver(master)
+    before_loading_fmus()   # a caller's process that exits normally (cosim/exit.py)
+    driver: Driver | None = None
     status, error, started = "completed", None, time.perf_counter()
     try:
-        if options.distributed is not None:
-            _run_distributed(driver, scn, system, fmus, recorder, netlog, run_id, meta, out, options)
-        else:
-            _run_in_process(driver, scn, netlog, run_id, meta, out, options.network_sessions)
+        driver = _driver(scn, system, grid, placement, models, recorder, netlog, run_id, options)
+        # Where to watch the run live (cpf monitor, or any Zenoh subscriber), before it starts.
+        meta.update(run_id=run_id, zenoh_endpoint=driver.endpoint, **driver.describe())
+        (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+        _drive(driver)
     except KeyboardInterrupt as exc:
         status, error = "interrupted", exc
     except Exception as exc:  # FMU failure, network timeout, node failure...: keep what we have
@@ -292,18 +235,30 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         wall = time.perf_counter() - started
         if "run_id" not in meta:  # the network never came up: still say what was run
             (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
-        master.close()
-        recorder.close()
-        netlog.close()
-    master = driver.current
+        try:
+            if driver is not None:
+                driver.close()
+        finally:
+            recorder.close()
+            netlog.close()
+    steps_done, last_exchanged = (0, -1) if driver is None else (driver.steps_done, driver.last_exchanged)
     summary = summarize(recorder.columns, recorder.rows, list(scn.vehicles), k=scn.k, v_L=scn.v_L,
                         tau=scn.tau, law=scn.law, transient=scn.transient, plan=scn.plan, step=scn.step,
-                        messages={"published": sum(len(scn.plan.send_schedule(p.node).steps(0, master.last_exchanged + 1))
+                        messages={"published": sum(len(scn.plan.send_schedule(p.node).steps(0, last_exchanged + 1))
                                                    for p in system.publications),
                                   "link_messages": netlog.sent, "delivered": netlog.delivered,
                                   "dropped": netlog.dropped},
-                        wall_time=wall, steps=master.steps_done, status=status,
+                        wall_time=wall, steps=steps_done, status=status,
                         error=None if error is None else (str(error) or type(error).__name__))
+    _add_theory(summary, scn, out)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if options.plots and recorder.count > 1:
+        from .plots import plot_run
+        plot_run(out)
+    return RunOutcome(summary, out, error)
+
+
+def _add_theory(summary: dict, scn, out: Path) -> None:
     try:  # the theory's guaranteed rate beside the measured one
         theory = theory_of(scn)
         summary["coordination_decay"]["guaranteed"] = theory["comparable_rate"]
@@ -312,8 +267,3 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         (out / "theory.json").write_text(json.dumps(theory, indent=2) + "\n")
     except Exception as exc:  # never lose the run's own numbers over the analysis
         summary["theory"] = {"error": f"{type(exc).__name__}: {exc}"}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if options.plots and recorder.count > 1:
-        from .plots import plot_run
-        plot_run(out)
-    return RunOutcome(summary, out, error)

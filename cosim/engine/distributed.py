@@ -1,7 +1,7 @@
 """Distributed runs: FMU instances hosted by `cpf node` processes, driven over Zenoh.
 
 The master keeps the schedule, the network emulator and the results; each node runs the
-ordinary Master loop (cosim/master.py) on its share of the System, one macro step per
+ordinary Master loop (cosim/engine/master.py) on its share of the System, one macro step per
 command.  The gamma messages travel node -> emulator -> node over Zenoh exactly as in a
 single process, so a distributed run gives the same numbers, value for value.
 
@@ -34,13 +34,15 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import zenoh
 
-from network.emulator import Emulator
+from network.emulator import Emulator, MessageRecord
 from network.schedule import NetworkPlan
+from network.zenoh_config import free_tcp_port, loopback_endpoint, session_config
 
+from .grid import StepGrid
 from .system import RemoteGroup, System, feedthrough_order
 
 CMD = struct.Struct("<q")
@@ -187,12 +189,28 @@ def system_to_json(system: System, wire_names: Mapping[Path, str]) -> dict:
 
 @dataclass(frozen=True)
 class DistributedOptions:
-    step: float
-    stop_time: float
-    step_timeout: float = 10.0      # s of wall time a node may take for one step
-    join_timeout: float = 30.0      # s to wait for every node to announce itself and get ready
-    progress: bool = False          # a progress bar on stderr
-    window: int = 32                # steps commanded ahead of the last complete one (1 = wait each step)
+    """Where the FMU instances live and how long to wait for them: `cpf run --distributed`
+    reads its defaults from here (docs/design.md)."""
+    nodes: int                                # vehicles round-robin over node1..nodeN (unless `deployment`)
+    spawn_local: bool = True                  # start the nodes here, else wait for them
+    listen: str | None = None                 # master endpoint; default tcp/127.0.0.1:<free port>
+    step_timeout: float = 10.0                # s of wall time a node may take for one step
+    join_timeout: float = 60.0                # s to wait for every node to announce itself and get ready
+    zenoh_config: Path | None = None          # a Zenoh config file (TLS, authentication, ACL)
+    deployment: Path | None = None            # node -> vehicles / instances file; default round-robin
+    window: int = 32                          # steps commanded ahead of the last complete one (1 = every step)
+
+
+def _master_session(options: DistributedOptions) -> tuple[zenoh.Session, str]:
+    """The master's Zenoh session listening on its endpoint: a peer, which routes between its
+    client nodes; a user's config file keeps its own mode."""
+    endpoint = options.listen or loopback_endpoint(free_tcp_port())
+    if options.zenoh_config is not None:
+        config = zenoh.Config.from_file(str(options.zenoh_config))
+        config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    else:
+        config = session_config("peer", listen=[endpoint])
+    return zenoh.open(config), endpoint
 
 
 class _NodeLink:
@@ -219,39 +237,67 @@ class _NodeLink:
 
 
 class DistributedMaster:
-    """Drives the nodes in lockstep and pumps the emulator while it waits."""
+    """The driver of a distributed run (cosim.engine.driver.Driver): opens the master's
+    session and the network emulator, starts or awaits the nodes, drives them over the step
+    grid and pumps the emulator while it waits."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, system: System, placement: Mapping[str, Sequence[str]],
-                 plan: NetworkPlan, emulator: Emulator, recorder, options: DistributedOptions,
-                 freshness_steps: int = 1):
-        self.session, self.run_id, self.system, self.plan = session, run_id, system, plan
-        self.emulator, self.recorder, self.options = emulator, recorder, options
+    def __init__(self, run_id: str, system: System, placement: Mapping[str, Sequence[str]], plan: NetworkPlan,
+                 on_record: Callable[[MessageRecord], None], recorder, grid: StepGrid, options: DistributedOptions,
+                 *, build_dir: Path, progress: bool = False, freshness_steps: int = 1):
+        self.run_id, self.system, self.plan, self.grid = run_id, system, plan, grid
+        self.recorder, self.options, self.progress = recorder, options, progress
+        self.build_dir = Path(build_dir)
         self.placement = {n: list(i) for n, i in placement.items()}
         self.freshness_steps = freshness_steps
         self._wire_names = fmu_wire_names(s.fmu for s in system.instances)
-        self.n_steps = int(round(options.stop_time / options.step))
+        self.n_steps = grid.n_steps
         # Steps commanded ahead: capped at the minimum delay (see _run).
         self.window = max(1, min(options.window, plan.min_delay_steps))
         self.steps_done = 0
         self.last_exchanged = -1
         self._stop_requested = False
         self._alive: set[str] = set()
-        self._closing = False
+        self._closing = self._closed = False
+        self._procs: list[subprocess.Popen] = []
         self._events: queue.SimpleQueue = queue.SimpleQueue()
-        events = self._events
+        self._parts = split_system(system, self.placement)   # bad placement: before any session
+        self.session, self.endpoint = _master_session(options)
+        try:
+            self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record)
+            self._declare()
+        except BaseException:
+            self.session.close()
+            raise
+        # With zero delay a node waits for the emulator within a step: pump often then.
+        self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
+        self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
+        global_columns = [f"{i}.{v}" for i, v in system.record]
+        position = {c: j for j, c in enumerate(global_columns)}
+        self._slots = {n: [position[c] for c in cols] for n, cols in self._columns.items()}
+
+    def _declare(self) -> None:
+        events, session, run_id = self._events, self.session, self.run_id
         self._liveliness = session.liveliness().declare_subscriber(
             key(run_id, "alive", "*"), history=True,
             handler=lambda sample: events.put(("gone" if sample.kind == zenoh.SampleKind.DELETE else "alive",
                                                str(sample.key_expr).rsplit("/", 1)[-1], b"")))
         self._token = session.liveliness().declare_token(key(run_id, "alive", "master"))
         self._links = {n: _NodeLink(session, run_id, n, events) for n in self.placement}
-        # With zero delay a node waits for the emulator within a step: pump often then.
-        self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
-        self._parts = split_system(system, self.placement)
-        self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
-        global_columns = [f"{i}.{v}" for i, v in system.record]
-        position = {c: j for j, c in enumerate(global_columns)}
-        self._slots = {n: [position[c] for c in cols] for n, cols in self._columns.items()}
+
+    def describe(self) -> Mapping[str, object]:
+        return {"instances": self.placement, "window": self.window}
+
+    def setup(self) -> None:
+        """Start the nodes here (or say how to start them), then join them."""
+        if self.options.spawn_local:
+            self._procs = spawn_nodes(list(self.placement), self.endpoint, self.run_id, self.build_dir,
+                                      self.options.zenoh_config)
+        else:
+            where = self.endpoint.replace("0.0.0.0", "<this host>").replace("[::]", "<this host>")
+            print(f"cpf run: waiting up to {self.options.join_timeout:g} s for node(s) {', '.join(self.placement)} "
+                  f"of run '{self.run_id}'; start each with: cpf node --connect {where} --run-id {self.run_id} "
+                  "--name NODE", file=sys.stderr, flush=True)
+        self.join()
 
     def request_stop(self) -> None:
         self._stop_requested = True
@@ -268,13 +314,15 @@ class DistributedMaster:
             self._alive.discard(name)
             if name in self._links and not self._closing:
                 raise NodeFailure(f"node '{name}' is gone (liveliness token dropped) at t = "
-                                  f"{self.steps_done * self.options.step:.6g} s (step {self.steps_done})")
+                                  f"{self.grid.time(self.steps_done):.6g} s (step {self.steps_done})")
         return kind, name, payload
 
     def join(self) -> None:
         """Wait for every node, send each its share, wait until all are initialised."""
         deadline = time.monotonic() + self.options.join_timeout
         while not set(self._links) <= self._alive:
+            if self._stop_requested:
+                raise KeyboardInterrupt("interrupted while waiting for the nodes")
             if time.monotonic() > deadline:
                 missing = sorted(set(self._links) - self._alive)
                 raise NodeFailure(f"node(s) {', '.join(missing)} did not join run '{self.run_id}' "
@@ -286,7 +334,7 @@ class DistributedMaster:
             used = {self._wire_names[Path(s.fmu).resolve()] for s in part.instances}
             link.setup.put(json.dumps({
                 "system": system_to_json(part, self._wire_names), "fmus": {f: blobs[f] for f in used},
-                "step": self.options.step, "stop_time": self.options.stop_time,
+                "step": self.grid.step, "n_steps": self.grid.n_steps, "stop_time": self.grid.stop_time,
                 "nodes": list(self.plan.nodes), "sources": {p.node: list(self.plan.in_sources(p.node))
                                                             for p in part.publications},
                 "freshness_steps": self.freshness_steps, "step_timeout": self.options.step_timeout,
@@ -307,7 +355,7 @@ class DistributedMaster:
 
     def run(self) -> int:
         progress = None
-        if self.options.progress:
+        if self.progress:
             from tqdm import tqdm
             progress = tqdm(total=self.n_steps, unit="step", mininterval=0.5, leave=False)
         try:
@@ -315,6 +363,10 @@ class DistributedMaster:
         finally:
             if progress is not None:
                 progress.close()
+            try:  # every sent message into network.csv, but never mask the real error
+                self.emulator.pump(until_step=self.last_exchanged + self.plan.min_delay_steps, timeout=2.0)
+            except Exception:
+                pass
 
     def _run(self, progress) -> int:
         """Command up to `window` steps ahead and record each step once every node answered it.
@@ -325,7 +377,7 @@ class DistributedMaster:
         overlapping the round trips with the nodes' work is safe.  The window
         is capped at the network's minimum delay: within it a node never waits for the
         emulator (with zero delay every step waits for all, as in strict lockstep)."""
-        h, width, n, window = self.options.step, len(self.recorder.columns), self.n_steps, self.window
+        h, width, n, window = self.grid.step, len(self.recorder.columns), self.n_steps, self.window
         rows: dict[int, list[float]] = {}
         pending: dict[int, set[str]] = {}
         expect = {name: 0 for name in self._links}   # each node answers its steps in order
@@ -372,19 +424,27 @@ class DistributedMaster:
         return self.steps_done
 
     def close(self, grace: float = 2.0) -> None:
-        """Stop every node, give them `grace` s to leave (their tokens drop), then undeclare."""
-        self._closing = True
-        for link in self._links.values():
-            try:
-                link.cmd.put(CMD.pack(STOP))
-            except Exception:
-                pass
-        deadline = time.monotonic() + grace
-        while self._alive & set(self._links) and time.monotonic() < deadline:
-            self._event(0.01)
-        for link in self._links.values():
-            link.close()
-        undeclare_all((self._liveliness, self._token))
+        """Stop every node, give them `grace` s to leave (their tokens drop), undeclare, close
+        the emulator and reap the nodes started here; idempotent."""
+        if self._closed:
+            return
+        self._closed = self._closing = True
+        try:
+            for link in self._links.values():
+                try:
+                    link.cmd.put(CMD.pack(STOP))
+                except Exception:
+                    pass
+            deadline = time.monotonic() + grace
+            while self._alive & set(self._links) and time.monotonic() < deadline:
+                self._event(0.01)
+            for link in self._links.values():
+                link.close()
+            undeclare_all((self._liveliness, self._token))
+            self.emulator.close()
+        finally:
+            reap(self._procs)
+            self.session.close()
 
 
 def spawn_nodes(names: Sequence[str], endpoint: str, run_id: str, build_dir: Path,

@@ -14,13 +14,10 @@ import struct
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
-try:  # numba first, as in the single-process runner (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
 import zenoh
 
 from network.emulator import Port
@@ -28,6 +25,7 @@ from network.schedule import SendSchedule
 from network.zenoh_config import session_config
 
 from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key, signal_key, undeclare_all
+from .grid import StepGrid
 from .master import Master, MasterOptions
 from .system import Connection, InstanceSpec, Publication, RemoteGroup, Subscription, System
 
@@ -131,21 +129,38 @@ def _open_client(config: zenoh.Config, connect: Sequence[str], wait: float, say)
             time.sleep(0.2)
 
 
-def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str, build_dir: Path,
-          wait: float = 60.0, config_file: Path | None = None) -> int:
+@dataclass(frozen=True)
+class NodeOptions:
+    """`cpf node`: which run to serve and how long to wait; the CLI reads its defaults here."""
+    connect: tuple[str, ...]                # the master's endpoint(s)
+    run_id: str
+    name: str                               # node name, as the master's placement says (node1..)
+    build_dir: Path                         # received FMUs are cached and unpacked under it
+    listen: tuple[str, ...] = ()
+    wait: float = 60.0                      # s to wait for the master (to open, to set up, to command)
+    zenoh_config: Path | None = None        # a Zenoh config file (TLS, authentication, ACL)
+
+
+def _client_config(options: NodeOptions) -> zenoh.Config:
+    """A Zenoh client of the master's session, which routes between nodes."""
+    if options.zenoh_config is None:
+        return session_config("client", listen=options.listen, connect=options.connect)
+    config = zenoh.Config.from_file(str(options.zenoh_config))
+    for endpoint_key, values in (("connect/endpoints", options.connect), ("listen/endpoints", options.listen)):
+        if values:
+            config.insert_json5(endpoint_key, json.dumps(list(values)))
+    config.insert_json5("mode", json.dumps("client"))   # the master routes for its clients
+    return config
+
+
+def serve(options: NodeOptions) -> int:
     """Run one node until the master stops it; returns a process exit code."""
+    connect, run_id, name, build_dir, wait = (options.connect, options.run_id, options.name, options.build_dir,
+                                              options.wait)
     def say(text: str) -> None:
         print(f"cpf node {name}: {text}", file=sys.stderr, flush=True)
 
-    if config_file is not None:
-        config = zenoh.Config.from_file(str(config_file))
-        for endpoint_key, values in (("connect/endpoints", connect), ("listen/endpoints", listen)):
-            if values:
-                config.insert_json5(endpoint_key, json.dumps(list(values)))
-        config.insert_json5("mode", json.dumps("client"))   # the master routes for its clients
-    else:
-        config = session_config("client", listen=listen, connect=connect)
-    session = _open_client(config, connect, wait, say)
+    session = _open_client(_client_config(options), connect, wait, say)
     if session is None:
         return 3
     events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload) from Zenoh callbacks
@@ -199,11 +214,12 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                                 SendSchedule(*spec["send"][node]))
                     ports[node] = port
                     port.handshake(timeout=wait)
-                options = MasterOptions(step=spec["step"], stop_time=spec["stop_time"],
-                                        extract_dir=Path(build_dir) / "extracted", progress=False)
+                grid = StepGrid(spec["step"], spec["n_steps"])   # the master's grid, as built once there
+                master_options = MasterOptions(step=grid.step, stop_time=spec["stop_time"],
+                                               extract_dir=Path(build_dir) / "extracted", progress=False)
                 if system.exports or system.imports:
                     signals = _Signals(session, run_id, system, spec["step_timeout"])
-                master = Master(system, options, _Ports(ports, spec["step_timeout"]), _LastRow(), signals=signals)
+                master = Master(system, master_options, _Ports(ports, spec["step_timeout"]), _LastRow(), signals=signals)
                 master.setup()
             except Exception as exc:
                 ready.put(f"{type(exc).__name__}: {exc}".encode())
@@ -218,6 +234,8 @@ def serve(connect: Sequence[str], listen: Sequence[str], run_id: str, name: str,
                 if k == STOP:
                     return 0
                 try:
+                    if not 0 <= k <= grid.n_steps:
+                        raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
                     master.step_once(k)
                 except Exception as exc:  # the FMU's error, with its name, time and log
                     reply.put(REPLY_HEAD.pack(k, 1) + str(exc).encode())
