@@ -59,6 +59,17 @@ def cpf(build_dir: Path):
     return run
 
 
+# Tests using these fixtures build the FMUs (and most run them through numba): `slow`, so that
+# `pytest -m "not slow"` builds nothing.  Tests that build or spawn otherwise say so themselves.
+SLOW_FIXTURES = frozenset({"build_dir", "fmu_paths", "cpf"})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
+
 _exit_status = 0
 
 
@@ -68,10 +79,9 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def pytest_unconfigure(config):
-    """pythonfmu 0.7.0's export library reads freed memory in a destructor at process exit
-    (see cosim/cli.py); when FMUs were loaded in this process, end it without running C
-    finalisers so a finished, reported test session cannot abort afterwards."""
-    if any(name.startswith("fmpy.fmi2") for name in sys.modules):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_exit_status)
+    """A finished, reported test session that ran pythonfmu FMUs ends without C finalisers
+    (cosim/exit.py: pythonfmu 0.7.0's exit bug)."""
+    from cosim.exit import fmus_loaded, workaround_applies
+    if workaround_applies() and fmus_loaded():
+        from cosim.exit import hard_exit
+        hard_exit(_exit_status)

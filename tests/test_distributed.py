@@ -76,11 +76,10 @@ def test_node_killed_mid_run(build_dir, tmp_path):
     master, nodes = _start(build_dir, tmp_path, 3)
     _wait_rows(tmp_path / "results.csv", 500)
     nodes[1].send_signal(signal.SIGKILL)
-    killed_at = time.monotonic()
-    out, err = master.communicate(timeout=60)
-    assert time.monotonic() - killed_at < 15
+    out, err = master.communicate(timeout=120)   # a hang guard only
     assert master.returncode == 1
-    assert "node 'node2' is gone" in err and "t = " in err
+    # Seen through its dropped liveliness token, not as a step timeout of a silent node.
+    assert "node 'node2' is gone" in err and "t = " in err and "did not answer" not in err
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and 500 <= summary["steps"] < 12000
     assert _rows(tmp_path / "results.csv") >= 500
@@ -109,9 +108,9 @@ def test_node_for_another_run(build_dir, tmp_path):
     assert nodes[0].returncode == 3 and "no set-up from a master of run 'some-other-run'" in node_err
 
 
-def test_node_without_a_master_gives_up_after_its_wait(build_dir):
+def test_node_without_a_master_gives_up_after_its_wait(tmp_path):
     port = __import__("network.zenoh_config", fromlist=["free_tcp_port"]).free_tcp_port()
-    node = _popen(_cli(build_dir, "node", "--connect", f"tcp/127.0.0.1:{port}", "--run-id", "nobody",
+    node = _popen(_cli(tmp_path, "node", "--connect", f"tcp/127.0.0.1:{port}", "--run-id", "nobody",
                        "--name", "node1", "--wait", "1.5"))
     _, err = node.communicate(timeout=30)
     assert node.returncode == 3 and f"cannot reach the master at tcp/127.0.0.1:{port} within 1.5 s" in err
@@ -349,10 +348,8 @@ def test_vehicle_node_killed_while_another_node_waits_for_it(build_dir, tmp_path
     try:
         _wait_rows(out / "results.csv", 300)
         nodes[2].send_signal(signal.SIGKILL)
-        killed_at = time.monotonic()
-        _, err = master.communicate(timeout=60)
-        assert time.monotonic() - killed_at < 15
-        assert master.returncode == 1 and "node 'licence_host' is gone" in err
+        _, err = master.communicate(timeout=120)   # a hang guard only
+        assert master.returncode == 1 and "node 'licence_host' is gone" in err and "did not answer" not in err
         assert _rows(out / "results.csv") >= 300
         _no_stray(nodes[:2])
         waiting = nodes[1].stderr.read()

@@ -26,11 +26,6 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
-
 NS_PER_S = 1_000_000_000
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -141,14 +136,19 @@ def run_in_libcosim(fmu_path: str, step: float, n_steps: int, real_start: Mappin
 
 
 def _worker_main(spec_path: str, out_path: str) -> None:
-    cases = json.loads(Path(spec_path).read_text())
-    results = {f"case{i}": run_in_libcosim(**case) for i, case in enumerate(cases)}
-    np.savez(out_path, **results)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    # The results are on disk and every FMU is freed; skip C finalisers at interpreter exit
-    # (pythonfmu 0.7.0's export library has a use-after-free in a destructor, see conftest.py).
-    os._exit(0)
+    from cosim.exit import hard_exit
+    code = 0
+    try:
+        cases = json.loads(Path(spec_path).read_text())
+        results = {f"case{i}": run_in_libcosim(**case) for i, case in enumerate(cases)}
+        np.savez(out_path, **results)
+    except Exception:
+        import traceback
+        traceback.print_exc()
+        code = 1
+    # The results are on disk and every FMU is freed: end without C finalisers (cosim/exit.py:
+    # pythonfmu 0.7.0's export library reads freed memory in a destructor at exit).
+    hard_exit(code)
 
 
 def libcosim(tmp_path: Path, cases: list[dict], timeout: float = 300.0) -> list[np.ndarray]:
@@ -179,7 +179,7 @@ def run_in_fmpy(model, step: float, n_steps: int, start: Mapping[str, object], o
 
     libcosim_time_grid=True passes t_k = k*ns/1e9 and h_k = t_{k+1} - t_k exactly as libcosim
     does (results must then be bit-identical); False passes t_k = k*step, h = step, as our
-    master does (DESIGN.md: t_k = k*h)."""
+    master does (docs/design.md: t_k = k h)."""
     from cosim.fmu import FmuInstance
 
     ns = _step_ns(step)
@@ -352,3 +352,29 @@ def test_coordination_same_numbers_in_libcosim_and_fmpy(models, tmp_path):
         # A static law: the same v_r after initialisation and after every step.
         np.testing.assert_allclose(lc.ravel(), expected, rtol=1e-15, atol=0, err_msg=str((law, v1, v2)))
     assert COORD_CASES[0][3] == pytest.approx(0.45) and COORD_CASES[1][3] == pytest.approx(1 / 3)
+
+
+def test_exit_workaround_is_tied_to_the_installed_pythonfmu():
+    """cosim/exit.py works around the exit bug of the pythonfmu version it was measured with.
+    When this fails, pythonfmu changed: check whether the new version still aborts at exit
+    (docs/design.md, "Process exit"), then add it to AFFECTED_PYTHONFMU or delete the workaround."""
+    import tomllib
+    from cosim import exit as cosim_exit
+    pins = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    pinned = next(d.split("==", 1)[1] for d in pins if d.startswith("pythonfmu=="))
+    installed = cosim_exit.installed_pythonfmu()
+    assert installed == pinned, f"pythonfmu {installed} installed, pyproject pins {pinned}"
+    assert cosim_exit.workaround_applies(), (
+        f"pythonfmu {installed}: cosim/exit.py knows only {cosim_exit.AFFECTED_PYTHONFMU}; re-measure the exit bug")
+
+
+@pytest.mark.parametrize("loaded", [False, True])
+def test_hard_exit_keeps_the_exit_code(loaded):
+    """With or without FMU code in the process (the pythonfmu module stands for it), the
+    process ends with the code it was given, after flushing what it printed."""
+    script = ("import sys\n" + ("import pythonfmu\n" if loaded else "")
+              + "from cosim.exit import fmus_loaded, hard_exit\n"
+              + "print('loaded' if fmus_loaded() else 'none', end='')\nhard_exit(3)\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 3, proc.stderr
+    assert proc.stdout == ("loaded" if loaded else "none")

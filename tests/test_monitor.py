@@ -28,7 +28,7 @@ def test_monitor_sees_the_delivered_messages_of_a_live_run(build_dir, tmp_path):
     assert meta["zenoh_endpoint"].startswith("tcp/127.0.0.1:") and meta["run_id"].startswith("paper-fig5-")
 
 
-def test_monitor_without_a_run_times_out_with_a_message(build_dir, tmp_path):
+def test_monitor_without_a_run_times_out_with_a_message(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cosim.cli", "monitor", str(tmp_path), "--wait", "1"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "no running run found" in proc.stderr

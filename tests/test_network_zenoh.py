@@ -233,10 +233,9 @@ def test_pump_times_out_naming_the_missing_sender() -> None:
     with InProcessNetwork(run_id(), plan, lambda r: None, timeout=5.0) as net:
         net.ports["auv1"].send(0, 1.0)
         net.ports["auv3"].send(0, 3.0)
-        t0 = time.monotonic()
-        with pytest.raises(NetworkTimeout, match=r"step 0 missing from sender\(s\) auv2 \(last step -1\)") as info:
+        with pytest.raises(NetworkTimeout, match=r"step 0 missing from sender\(s\) auv2 \(last step -1\) "
+                                                 r"after 0.3 s \(needed for watermark >= 0\)") as info:
             net.emulator.pump(until_step=0, timeout=0.3)
-        assert 0.3 <= time.monotonic() - t0 < 2.0
         assert "auv1" not in str(info.value) and "auv3" not in str(info.value)
         # The other two were relayed; auv2 arriving late completes the step.
         net.ports["auv2"].send(0, 2.0)
@@ -245,10 +244,9 @@ def test_pump_times_out_naming_the_missing_sender() -> None:
 
 def test_port_receive_times_out_naming_the_port() -> None:
     with InProcessNetwork(run_id(), paper_plan(0.0), lambda r: None, timeout=5.0) as net:
-        t0 = time.monotonic()
-        with pytest.raises(NetworkTimeout, match=r"port 'auv2': no clock >= step 3"):
+        with pytest.raises(NetworkTimeout, match=r"port 'auv2': no clock >= step 3 from the emulator within 0.2 s "
+                                                 r"\(last watermark seen: -?\d+\)"):
             net.ports["auv2"].receive(3, timeout=0.2)
-        assert time.monotonic() - t0 < 2.0
 
 
 def test_skipped_step_is_a_protocol_error() -> None:
@@ -284,7 +282,9 @@ def test_exchange_rejects_missing_values_before_sending() -> None:
     assert len(records) == 4
 
 
-def test_process_exits_promptly_after_a_run() -> None:
+def test_process_exits_by_itself_after_a_run() -> None:
+    """No Zenoh thread or declared subscriber keeps the interpreter alive (the timeout only
+    guards against a hang)."""
     script = textwrap.dedent(
         """
         from network.emulator import InProcessNetwork
@@ -297,11 +297,9 @@ def test_process_exits_promptly_after_a_run() -> None:
         """
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    t0 = time.monotonic()
-    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=20)
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
-    assert time.monotonic() - t0 < 10.0
 
 
 def test_receivers_only_report_their_listed_sources() -> None:

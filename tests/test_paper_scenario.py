@@ -1,7 +1,7 @@
 """The paper's section 7 scenario through the real CLI: FMUs, Zenoh network, master, files.
 
 Numbers are checked against the analysis (Lemma 6.2 and the exact gamma_13 law of
-DESIGN.md), not against a stored run.
+docs/design.md), not against a stored run.
 """
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_coordination_errors_vanish(paper_run):
 
 
 def test_gamma13_follows_the_exact_law(paper_run):
-    """gamma_13' = -k gamma_13 while links are up, frozen while down (DESIGN.md).  The law's
+    """gamma_13' = -k gamma_13 while links are up, frozen while down (docs/design.md).  The law's
     input is held over each step, so the co-simulation obeys the discrete form exactly:
     gamma_13(t_k) = gamma_13(0) (1 - k h)^N_on(k); the continuous exp(-k T_on) differs by
     the sampling effect only."""
