@@ -264,8 +264,13 @@ class DistributedMaster:
         self.session, self.endpoint = _master_session(options)
         try:
             self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record)
+        except BaseException:
+            self.session.close()
+            raise
+        try:
             self._declare()
         except BaseException:
+            self.emulator.close()
             self.session.close()
             raise
         # With zero delay a node waits for the emulator within a step: pump often then.
@@ -343,6 +348,8 @@ class DistributedMaster:
             }).encode())
         ready: set[str] = set()
         while ready != set(self._links):
+            if self._stop_requested:
+                raise KeyboardInterrupt("interrupted while the nodes set up")
             self.emulator.serve_handshake()  # the nodes' ports say hello meanwhile
             event = self._event(0.002)
             if event is not None and event[0] == "ready":
