@@ -12,12 +12,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-LAWS = {"5.1": 51, "6.1": 61, "6.9": 69}
-
-
-def delayed_speed(v_L: float, k: float, tau: float) -> float:
-    """v_L* = v_L / (1 + k tau): the consensus speed under delay tau (Lemma 6.1)."""
-    return v_L / (1.0 + k * tau)
+from .laws import LAWS, delayed_speed  # noqa: F401  (LAWS: read by the coordination FMU)
 
 
 def reference_speed(law: int, gamma_i: float, gammas: Sequence[float], valid: Sequence[bool],
