@@ -107,7 +107,7 @@ def _cmd_check_fmu(args) -> int:
 
 def _cmd_theory(args) -> int:
     import json
-    from network.theory import format_report
+    from theory import format_report
     from .run import load_run, theory_of
     from .scenario import ScenarioError
     try:
@@ -118,7 +118,7 @@ def _cmd_theory(args) -> int:
     result = theory_of(scn)
     print(format_report(result))
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n")
     return 0
 
 

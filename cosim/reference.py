@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from fmus.physics import closed_loop as cl
-from fmus.physics.coordination import LAWS, reference_speed
+from fmus.laws import LAWS
+from fmus.physics.coordination import reference_speed
 
 from .engine.recorder import ResultsRecorder
 from .scenario import Scenario, coordination_instance

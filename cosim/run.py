@@ -23,6 +23,7 @@ except ImportError:
 
 from fmus.build import build_all
 from network.emulator import InProcessNetwork
+from theory.results import TheoryResult
 
 from .fmu import load_model
 from .engine.master import Master, MasterOptions
@@ -217,9 +218,9 @@ def load_run(scenario_path: Path, build_dir: Path, overrides=()):
     return fmus, models, scn, system
 
 
-def theory_of(scn) -> dict:
-    """What the paper's analysis says about this scenario (network/theory.py)."""
-    from network.theory import analyze
+def theory_of(scn) -> TheoryResult:
+    """What the paper's analysis says about this scenario (the theory package)."""
+    from theory import analyze
     pf_types = {v: int(start.get("pf_type", 2)) for v, start in scn.vehicles.items()}
     return analyze(scn.plan, list(scn.vehicles), int(round(scn.stop_time / scn.step)), scn.step,
                    k=scn.k, v_L=scn.v_L, tau=scn.tau, law=scn.law, pf_types=pf_types)
@@ -306,10 +307,10 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                         error=None if error is None else (str(error) or type(error).__name__))
     try:  # the theory's guaranteed rate beside the measured one
         theory = theory_of(scn)
-        summary["coordination_decay"]["guaranteed"] = theory["comparable_rate"]
-        summary["theory"] = {name: {"applies": theory[name].get("applies"), "holds": theory[name].get("holds")}
-                             for name in ("theorem_5_2", "theorem_5_3", "lemma_6_1", "lemma_6_2")}
-        (out / "theory.json").write_text(json.dumps(theory, indent=2) + "\n")
+        summary["coordination_decay"]["guaranteed"] = theory.comparable_rate.to_json()
+        summary["theory"] = {name: {"applies": t.applies.to_json(), "holds": t.holds}
+                             for name, t in theory.theorems().items()}
+        (out / "theory.json").write_text(json.dumps(theory.to_json(), indent=2) + "\n")
     except Exception as exc:  # never lose the run's own numbers over the analysis
         summary["theory"] = {"error": f"{type(exc).__name__}: {exc}"}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

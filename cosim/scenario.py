@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from fmus.physics.coordination import LAWS
+from fmus.laws import LAWS
 from network.schedule import NetworkConfigError, NetworkPlan, plan_from_config
 
 from .fmu import ModelInfo

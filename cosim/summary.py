@@ -7,26 +7,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from fmus.physics.coordination import delayed_speed
+from fmus.laws import delayed_speed
 from network.schedule import NetworkPlan
-
-
-def connected_fraction(plan: NetworkPlan, nodes: Sequence[str], n_steps: int) -> float:
-    """Share of steps at which the graph of links that are up is connected (undirected)."""
-    if len(nodes) < 2:
-        return 1.0
-    connected = 0
-    for k in range(n_steps):
-        up = {(l.src, l.dst) for l in plan.links.values() if l.schedule.is_up(k)}
-        seen, todo = {nodes[0]}, [nodes[0]]
-        while todo:
-            a = todo.pop()
-            for b in nodes:
-                if b not in seen and ((a, b) in up or (b, a) in up):
-                    seen.add(b)
-                    todo.append(b)
-        connected += len(seen) == len(nodes)
-    return connected / n_steps
+from theory.graphs import connected_fraction
 
 
 def decay_rate(t: np.ndarray, err: np.ndarray, t_from: float, floor: float = 1e-9) -> float | None:
@@ -64,7 +47,9 @@ def summarize(columns: Sequence[str], rows: np.ndarray, vehicles: Sequence[str],
     out["max_pf_error_after_transient"] = {v: float(rows[after, col[f"{v}.e_norm"]].max())
                                            for v in vehicles if f"{v}.e_norm" in col and after.any()}
     n_steps = len(t) - 1
-    frac = connected_fraction(plan, list(vehicles), max(n_steps, 1))
+    # The theory's graph sequence and edge rule (an edge needs both directions up), so this
+    # is the connected fraction of theory.json for a run that completed.
+    frac = connected_fraction(plan, list(vehicles), max(n_steps, 1), step)
     out["graph_connected_fraction"] = frac
     first = next(iter(gamma), None)
     out["coordination_decay"] = {
@@ -72,7 +57,8 @@ def summarize(columns: Sequence[str], rows: np.ndarray, vehicles: Sequence[str],
                           for b in gamma if b != first},
         # On the paper's path graph with every link switching together, gamma_13 obeys
         # gamma_13' = -k gamma_13 while links are up and is frozen while they are down:
-        # its mean decay rate is exactly k times the connected fraction (DESIGN.md).
+        # its mean decay rate is exactly k times the connected fraction (docs/theory.md,
+        # "The decay of gamma_13 during outages").
         "predicted_mean_rate": k * frac,
     }
     out["final_time"] = float(t[-1])

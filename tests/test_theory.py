@@ -1,7 +1,9 @@
-"""network/theory.py: the paper's connectivity notions, constants and theorem conditions.
+"""The theory package: the paper's connectivity notions, constants and theorem conditions.
 
 Every expected value here is computed by hand (explained in the docstrings) or by an
-independent brute force, never by calling the function under test twice.
+independent brute force, never by calling the function under test twice.  Results are read
+through their JSON form (``TheoryResult.to_json()``, what theory.json holds), so these tests
+also pin its keys; tests/test_theory_typed.py reads the typed fields.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from network.schedule import AlwaysUp, Link, NetworkPlan, PeriodicOutage, plan_from_config
-from network.theory import (
+from theory import (
     PFConstants,
     algebraic_connectivity,
     analyze,
@@ -77,9 +79,14 @@ def paper_plan(step: float = H) -> NetworkPlan:
     return plan_from_config(raw["network"], list(raw["vehicles"]), step)
 
 
+def analyze_json(*args, **kw) -> dict:
+    """analyze()'s result in its JSON form (theory.json)."""
+    return analyze(*args, **kw).to_json()
+
+
 def analyze_simple(plan, n_steps, *, law="5.1", k=1.0, tau=0.0, types=2, **kw):
     nodes = plan.nodes
-    return analyze(plan, nodes, n_steps, H, k=k, v_L=0.5, tau=tau, law=law,
+    return analyze_json(plan, nodes, n_steps, H, k=k, v_L=0.5, tau=tau, law=law,
                    pf_types={v: types for v in nodes}, **kw)
 
 
@@ -525,7 +532,7 @@ def test_paper_inconsistency_theorem_5_2_rate_can_exceed_the_true_rate():
     B = np.linalg.qr(np.column_stack([np.ones(3), np.eye(3)]))[0][:, 1:]
     exact = -math.log(max(abs(np.linalg.eigvals(B.T @ phi @ B)))) / 2.0
     assert exact == pytest.approx(0.4418, abs=1e-4)
-    res = analyze(plan, NODES3, 100, 1.0, k=1.0, v_L=0.5, tau=0.0, law="5.1",
+    res = analyze_json(plan, NODES3, 100, 1.0, k=1.0, v_L=0.5, tau=0.0, law="5.1",
                   pf_types=[2, 2, 2])
     t52 = res["theorem_5_2"]
     assert t52["values"]["lambda_alpha"] == pytest.approx(0.5)
@@ -542,7 +549,7 @@ def test_theorem_5_2_constants_by_hand():
     plan = paper_plan()
     plan0 = NetworkPlan({key: Link(l_.src, l_.dst, l_.schedule, 0) for key, l_ in plan.links.items()},
                         nodes=plan.nodes)
-    res = analyze(plan0, None, 12000, H, k=0.1, v_L=0.5, tau=0.0, law="5.1", pf_types=[2, 2, 2])
+    res = analyze_json(plan0, None, 12000, H, k=0.1, v_L=0.5, tau=0.0, law="5.1", pf_types=[2, 2, 2])
     v = res["theorem_5_2"]["values"]
     lam_a = 2.5 / 12.6 * 0.1
     assert v["alpha_bar"] == pytest.approx(1 - 2.5 / 12.6)
@@ -554,9 +561,9 @@ def test_theorem_5_2_constants_by_hand():
     assert res["theorem_5_2"]["holds"] and res["theorem_5_2"]["conclusion"] == "ISS"
     r = res["theorem_5_2"]["rates"]["coordination"]
     assert r["rate_norm"] == pytest.approx(lam_a) and r["rate_V"] == pytest.approx(2 * lam_a)
-    ok = analyze(plan0, None, 12000, H, k=0.1, v_L=0.5, tau=0.0, law="5.1", pf_types=[2, 2, 2],
+    ok = analyze_json(plan0, None, 12000, H, k=0.1, v_L=0.5, tau=0.0, law="5.1", pf_types=[2, 2, 2],
                  lipschitz=0.01)["theorem_5_2"]["conditions"]["5.15"]
-    bad = analyze(plan0, None, 12000, H, k=0.1, v_L=0.5, tau=0.0, law="5.1", pf_types=[2, 2, 2],
+    bad = analyze_json(plan0, None, 12000, H, k=0.1, v_L=0.5, tau=0.0, law="5.1", pf_types=[2, 2, 2],
                   lipschitz=0.02)["theorem_5_2"]["conditions"]["5.15"]
     assert ok["holds"] and not bad["holds"]
 
@@ -565,7 +572,11 @@ def test_theorem_5_2_constants_by_hand():
 # Section 6
 
 
-def _scenario(path: str, **over):
+def _scenario(path: str, **over) -> dict:
+    return _scenario_result(path, **over).to_json()
+
+
+def _scenario_result(path: str, **over):
     raw = tomllib.loads((ROOT / path).read_text())
     nodes = list(raw["vehicles"])
     plan = plan_from_config(raw["network"], nodes, raw["run"]["step"])
@@ -582,7 +593,8 @@ def test_paper_scenario_lemma_6_2_holds():
     assert lem["values"]["v_L_star"] == pytest.approx(0.5 / 1.5)
     assert not res["theorem_5_2"]["applies"]["holds"] and not res["theorem_5_3"]["applies"]["holds"]
     assert res["comparable_rate"]["rate_norm"] is None
-    # what section 5 would give without the delay: k (1 - alpha) = 0.025 (DESIGN.md's exact law)
+    # what section 5 would give without the delay: k (1 - alpha) = 0.025, the exact
+    # decay of gamma_13 during outages (docs/theory.md)
     assert res["comparable_rate"]["without_delay_counterpart"]["rate_norm"] == pytest.approx(0.025)
 
 
@@ -601,7 +613,7 @@ def test_lemma_6_1_fails_when_a_node_can_be_isolated():
 
 def test_lemma_6_1_holds_without_outages():
     plan = undirected_plan({("auv1", "auv2"): AlwaysUp(), ("auv2", "auv3"): AlwaysUp()}, delay=20)
-    res = analyze(plan, None, 1000, H, k=0.1, v_L=0.5, tau=2.0, law="6.1", pf_types=[2, 2, 2])
+    res = analyze_json(plan, None, 1000, H, k=0.1, v_L=0.5, tau=2.0, law="6.1", pf_types=[2, 2, 2])
     lem = res["lemma_6_1"]
     assert lem["holds"] and lem["values"]["v_L_star"] == pytest.approx(0.5 / 1.2)
 
@@ -610,16 +622,16 @@ def test_lemma_6_conditions_fail_on_wrong_tau_mixed_delays_and_type_I():
     sched = {("auv1", "auv2"): PeriodicOutage(100, 75), ("auv2", "auv3"): PeriodicOutage(100, 75)}
     plan = undirected_plan(sched, delay=50)
     base = dict(k=0.1, v_L=0.5, law="6.9")
-    assert analyze(plan, None, 1000, H, tau=5.0, pf_types=[2, 2, 2], **base)["lemma_6_2"]["holds"]
-    wrong = analyze(plan, None, 1000, H, tau=4.0, pf_types=[2, 2, 2], **base)["lemma_6_2"]
+    assert analyze_json(plan, None, 1000, H, tau=5.0, pf_types=[2, 2, 2], **base)["lemma_6_2"]["holds"]
+    wrong = analyze_json(plan, None, 1000, H, tau=4.0, pf_types=[2, 2, 2], **base)["lemma_6_2"]
     assert not wrong["holds"] and not wrong["conditions"]["tau_matches_network"]["holds"]
-    t1 = analyze(plan, None, 1000, H, tau=5.0, pf_types=[2, 1, 2], **base)["lemma_6_2"]
+    t1 = analyze_json(plan, None, 1000, H, tau=5.0, pf_types=[2, 1, 2], **base)["lemma_6_2"]
     assert not t1["holds"] and "auv2" in t1["conditions"]["type_II"]["reason"]
     links = dict(plan.links)
     links[("auv1", "auv2")] = Link("auv1", "auv2", sched[("auv1", "auv2")], 30)
-    mixed = analyze(NetworkPlan(links), None, 1000, H, tau=5.0, pf_types=[2, 2, 2], **base)["lemma_6_2"]
+    mixed = analyze_json(NetworkPlan(links), None, 1000, H, tau=5.0, pf_types=[2, 2, 2], **base)["lemma_6_2"]
     assert not mixed["holds"] and not mixed["conditions"]["homogeneous_delay"]["holds"]
-    lip = analyze(plan, None, 1000, H, tau=5.0, pf_types=[2, 2, 2], lipschitz=1.0, **base)["lemma_6_2"]
+    lip = analyze_json(plan, None, 1000, H, tau=5.0, pf_types=[2, 2, 2], lipschitz=1.0, **base)["lemma_6_2"]
     assert not lip["conditions"]["constant_v_L"]["holds"]
 
 
@@ -638,10 +650,11 @@ def test_section_5_results_apply_only_to_law_5_1_without_delay():
 
 
 def test_analyze_is_json_and_report_lists_everything():
-    res = _scenario("scenarios/paper-fig5.toml")
+    result = _scenario_result("scenarios/paper-fig5.toml")
+    res = result.to_json()
     text = json.dumps(res, allow_nan=False)
     assert json.loads(text) == res
-    rep = format_report(res)
+    rep = format_report(result)
     for needle in ("alpha = 0.75", "T0 = 7.5 s", "tau_D = 2.5 s", "T = 7.6 s", "lambda_2,m = 1",
                    "v_L* = v_L / (1 + k tau) = 0.333333", "Theorem 5.2", "Theorem 5.3",
                    "Lemma 6.1", "Lemma 6.2", "[FAILS] no_isolated_node", "law 6.9", "ASSUMED"):
