@@ -60,11 +60,10 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
     @guarded
     def do_step(self, current_time: float, step_size: float) -> bool:
         v_r = self.v_r
-        y = cl.step(self._y, v_r, step_size, self._setup)
+        y, out = cl.advance(self._y, v_r, step_size, self._setup)  # outputs computed in the same kernel call
         if not math.isfinite(y.sum()):
             self.log(f"state is not finite at t = {current_time + step_size:.6g} s: {y.tolist()}",
                      Fmi2Status.error)
             return False
-        self._y = y
-        self._out = cl.outputs(y, v_r, self._setup)
+        self._y, self._out = y, out
         return True

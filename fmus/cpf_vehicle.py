@@ -58,11 +58,10 @@ class CpfVehicle(FastRealGetters, Fmi2Slave):
 
     @guarded
     def do_step(self, current_time: float, step_size: float) -> bool:
-        x = split.vehicle_advance(self._x, self._forces, step_size, self._internal_step, self._vp)
+        x, out = split.vehicle_advance(self._x, self._forces, step_size, self._internal_step, self._vp)
         if not math.isfinite(x.sum()):
             self.log(f"state is not finite at t = {current_time + step_size:.6g} s with forces "
                      f"{self._forces}: {x.tolist()}", Fmi2Status.error)
             return False
-        self._x = x
-        self._out = split.contract_outputs(x)
+        self._x, self._out = x, out
         return True

@@ -1,4 +1,15 @@
-"""Pure physics of cpf-cosim: f(t, x, u, params) functions shared by FMUs and reference runs."""
-from . import closed_loop, coordination, params, path, pf_controller, vehicle
+"""Pure physics of cpf-cosim: f(t, x, u, params) functions shared by FMUs and reference runs.
 
-__all__ = ["closed_loop", "coordination", "params", "path", "pf_controller", "vehicle"]
+Submodules load on first use (`physics.params` imports no numba; only kernels.py compiles).
+"""
+from __future__ import annotations
+
+import importlib
+
+__all__ = ["closed_loop", "coordination", "kernels", "params", "path", "pf_controller", "split", "vehicle"]
+
+
+def __getattr__(name: str):
+    if name in __all__:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,62 +1,69 @@
-"""Optional numba compilation for the hot physics functions.
+"""Optional numba compilation of the physics kernels (fmus/physics/kernels.py).
 
-The physics must run without numba (same results, slower); set CPF_NO_JIT=1 to force
-the pure-Python path, e.g. to debug or to compare.
+The physics runs without numba (the readable modules, slower); CPF_NO_JIT=1 forces that
+path, e.g. to debug or to compare.  Importing this module does not import numba: `jit`
+does, when kernels.py is first imported.
 
-Compiled code is cached on disk (a cold compile takes tens of seconds).  numba keys its
-cache on the source of the one file that holds a function, so a jitted function that
-calls jitted code from another file would keep a stale copy after that file changes.
-`_PackageCacheLocator` keys every function of this package on the hash of *all* its
-sources instead.  The master extracts FMUs to a persistent folder so the cache survives.
+Compiled code is cached on disk in one folder per user and source version (jit_cache.py),
+shared by the source tree and every FMU's bundled copy, wherever it was extracted.  numba
+keys a cache index on the source of the one file that holds a function, so a function that
+calls jitted code from another file would keep a stale copy after that file changes; the
+locator below stamps every function of this package with the hash of *all* its sources.
 """
 from __future__ import annotations
 
-import hashlib
-import os
 from pathlib import Path
 from typing import Callable, TypeVar
 
+from .jit_cache import HERE, cache_dir, jit_enabled, source_stamp
+
 F = TypeVar("F", bound=Callable)
 
-_HERE = Path(__file__).resolve().parent
-JIT_ENABLED = False
-if os.environ.get("CPF_NO_JIT", "") not in ("1", "true", "yes"):
-    try:
-        from numba import njit as _njit
-        from numba.core.caching import CacheImpl, InTreeCacheLocator
-
-        JIT_ENABLED = True
-    except ImportError:  # numba is optional: fall back to plain Python
-        _njit = None
+JIT_ENABLED = jit_enabled()
+_installed = False
 
 
-def _package_stamp() -> bytes:
-    digest = hashlib.sha256()
-    for source in sorted(_HERE.glob("*.py")):
-        digest.update(source.name.encode())
-        digest.update(source.read_bytes())
-    return digest.digest()
+def _install_locator() -> None:
+    global _installed
+    if _installed:
+        return
+    from numba.core.caching import CacheImpl, _CacheLocator
 
+    class _SharedCacheLocator(_CacheLocator):
+        _stamp = bytes.fromhex(source_stamp())
+        _path = str(cache_dir())
 
-if JIT_ENABLED:
-    class _PackageCacheLocator(InTreeCacheLocator):
-        _stamp = _package_stamp()
+        def __init__(self, py_func, py_file):
+            self._lineno = py_func.__code__.co_firstlineno
+
+        def get_cache_path(self):
+            return self._path
 
         def get_source_stamp(self):
             return self._stamp
 
+        def get_disambiguator(self):
+            return str(self._lineno)
+
         @classmethod
         def from_function(cls, py_func, py_file):
-            if Path(py_file).resolve().parent != _HERE:
+            if Path(py_file).resolve().parent != HERE:
                 return None  # not ours: leave other numba users alone
-            return super().from_function(py_func, py_file)
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None  # not writable: numba's own locators (beside the source) next
+            return self
 
-    if _PackageCacheLocator not in CacheImpl._locator_classes:
-        CacheImpl._locator_classes.insert(0, _PackageCacheLocator)
+    CacheImpl._locator_classes.insert(0, _SharedCacheLocator)
+    _installed = True
 
 
 def jit(fn: F) -> F:
-    """Compile `fn` with numba when available, else return it unchanged."""
-    if JIT_ENABLED:
-        return _njit(cache=True, fastmath=False, error_model="numpy")(fn)
-    return fn
+    """Compile `fn` with numba when enabled (cached, see above), else return it unchanged."""
+    if not JIT_ENABLED:
+        return fn
+    _install_locator()
+    from numba import njit
+    return njit(cache=True, fastmath=False, error_model="numpy")(fn)

@@ -4,6 +4,11 @@ State y (15): the vehicle state (13), gamma, eta.
 Type II (pf_type = 2): gamma_dot = v_r, eta = 0.
 Type I  (pf_type = 1): gamma_dot = v_r + eta, eta_dot = -alpha3 - k_eta eta (appendix step 4).
 v_r is held constant over a call (zero-order hold at the communication step).
+
+closed_loop_rhs / closed_loop_step_py / outputs_py state the physics (NumPy, readable, the
+reference); closed_loop_step, outputs, step and advance run the compiled kernels of
+kernels.py when numba is on (the same numbers to round-off, tests/test_kernels.py) and the
+readable functions otherwise (CPF_NO_JIT=1).
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import JIT_ENABLED
 from .params import (CKETA, CONTROL_PARAMS, PATH_PARAMS, VEHICLE_PARAMS, control_array, path_array,
                      vehicle_array)
 from .path import closest_gamma
@@ -27,7 +32,6 @@ PF_TYPE_I = 1
 PF_TYPE_II = 2
 
 
-@jit
 def closed_loop_rhs(y, v_r, pf_type, vp_plant, vp_model, pp, cp):
     x = y[0:N_STATE]
     u1, u2, alpha3, _ = pf_control(x, y[I_GAMMA], vp_model, pp, cp)
@@ -42,8 +46,7 @@ def closed_loop_rhs(y, v_r, pf_type, vp_plant, vp_model, pp, cp):
     return dy
 
 
-@jit
-def closed_loop_step(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp):
+def closed_loop_step_py(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp):
     """Advance y by n_sub RK4 sub-steps of size dt (lands exactly on t + n_sub*dt)."""
     y = y.copy()
     for _ in range(n_sub):
@@ -56,6 +59,15 @@ def closed_loop_step(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp):
         qn = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
         y[3:7] = y[3:7] / qn
     return y
+
+
+def closed_loop_step(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp):
+    """closed_loop_step_py, compiled when numba is on."""
+    if JIT_ENABLED:
+        from .kernels import closed_loop_advance
+        return closed_loop_advance(y, float(v_r), float(dt), int(n_sub), int(pf_type), vp_plant, vp_model,
+                                   pp, cp)[0]
+    return closed_loop_step_py(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp)
 
 
 def sub_steps(step_size: float, internal_step: float) -> tuple[int, float]:
@@ -133,7 +145,7 @@ OUTPUTS = (
 OUTPUT_NAMES = tuple(name for name, _ in OUTPUTS)
 
 
-def outputs(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
+def outputs_py(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
     """Output values (OUTPUTS order) at state y; v_r is the reference speed being applied."""
     u1, u2, _, e = pf_control(y[0:N_STATE], y[I_GAMMA], setup.vehicle, setup.path, setup.control)
     roll, pitch, yaw = rot_to_euler(quat_to_rot(y[3:7]))
@@ -144,7 +156,28 @@ def outputs(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
             float(u1), float(u2[0]), float(u2[1]), float(u2[2])]
 
 
+def outputs(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
+    """outputs_py, compiled when numba is on."""
+    if JIT_ENABLED:
+        from .kernels import closed_loop_outputs
+        return closed_loop_outputs(y, float(v_r), setup.vehicle, setup.path, setup.control).tolist()
+    return outputs_py(y, v_r, setup)
+
+
+def advance(y: np.ndarray, v_r: float, step_size: float, setup: AuvSetup) -> tuple[np.ndarray, list[float]]:
+    """One communication step of the composite AUV (the FMU's do_step, minus FMI): the new
+    state and its outputs, as step() then outputs() but with one kernel call."""
+    n, dt = sub_steps(step_size, setup.internal_step)
+    if JIT_ENABLED:
+        from .kernels import closed_loop_advance
+        y, out = closed_loop_advance(y, float(v_r), dt, n, setup.pf_type, setup.vehicle, setup.vehicle,
+                                     setup.path, setup.control)
+        return y, out.tolist()
+    y = closed_loop_step_py(y, v_r, dt, n, setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control)
+    return y, outputs_py(y, v_r, setup)
+
+
 def step(y: np.ndarray, v_r: float, step_size: float, setup: AuvSetup) -> np.ndarray:
-    """One communication step of the composite AUV (the FMU's do_step, minus FMI)."""
+    """The new state of advance(), for callers that read outputs() separately."""
     n, dt = sub_steps(step_size, setup.internal_step)
     return closed_loop_step(y, v_r, dt, n, setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control)

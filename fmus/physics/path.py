@@ -5,11 +5,9 @@ import math
 
 import numpy as np
 
-from ._jit import jit
 from .params import PC1, PC2, PPHI, PT, PZ0
 
 
-@jit
 def helix(gamma: float, pp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """p_d(gamma) and its first three gamma-derivatives (the controller needs p_d''' for h3)."""
     c1, c2, w = pp[PC1], pp[PC2], 2.0 * math.pi / pp[PT]

@@ -11,13 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
 from .params import CDELTA1, CKE, CKPHI, CKROLL, CKZ, CVL, VJ1, VJ2, VJ3, VM1, VM2, VM3
 from .path import helix
 from .vehicle import cross, f_nu, f_nu_rate, f_omega, matTvec, matvec, nu_dot, quat_to_rot, skew
 
 
-@jit
 def _inv3(A: np.ndarray) -> np.ndarray:
     c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
     c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
@@ -36,7 +34,6 @@ def _inv3(A: np.ndarray) -> np.ndarray:
     return inv
 
 
-@jit
 def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Small matrix product by loops (numba's @ on 2-D arrays would need BLAS)."""
     n, k, m = A.shape[0], A.shape[1], B.shape[1]
@@ -50,7 +47,6 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return out
 
 
-@jit
 def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     out = np.zeros(A.shape[0])
     for i in range(A.shape[0]):
@@ -61,7 +57,6 @@ def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@jit
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
     acc = 0.0
     for i in range(a.shape[0]):
@@ -69,7 +64,6 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return acc
 
 
-@jit
 def _gamma_matrix(m: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Gamma = S(M a) - M S(a) for diagonal M = diag(m)."""
     ma = np.array([m[0] * a[0], m[1] * a[1], m[2] * a[2]])
@@ -81,7 +75,6 @@ def _gamma_matrix(m: np.ndarray, a: np.ndarray) -> np.ndarray:
     return G
 
 
-@jit
 def _b_matrix(m: np.ndarray, delta1: float, v_L: float, Gam: np.ndarray) -> np.ndarray:
     """B = [B1, S(M delta) + v_L Gamma], B1 = (1, 0, 0), delta = (delta1, 0, 0)."""
     B = np.zeros((3, 4))
@@ -93,7 +86,6 @@ def _b_matrix(m: np.ndarray, delta1: float, v_L: float, Gam: np.ndarray) -> np.n
     return B
 
 
-@jit
 def _roll_preference(R: np.ndarray, cp: np.ndarray) -> np.ndarray:
     """xi = (0, -k_roll R[2,1], 0, 0): a roll-rate wish in the null space of B.
 
@@ -107,7 +99,6 @@ def _roll_preference(R: np.ndarray, cp: np.ndarray) -> np.ndarray:
     return xi
 
 
-@jit
 def beta1_terms(p, R, nu, gamma, vp, pp, cp):
     """Steps 1-2: e, a, b, phi, h1, the pseudo-inverse pieces and beta1 (4)."""
     m = np.array([vp[VM1], vp[VM2], vp[VM3]])
@@ -131,7 +122,6 @@ def beta1_terms(p, R, nu, gamma, vp, pp, cp):
     return e, a, b, phi, h1, pd1, pd2, pd3, B, Ginv, y, beta1
 
 
-@jit
 def beta1_rate(p_dot, w, nu_dot_, gamma_dot, R, nu, e, a, b, B, Ginv, y, pd1, pd2, pd3, vp, cp):
     """d(beta1)/dt along (p_dot, R_dot = R S(w), nu_dot, gamma_dot): the exact chain rule."""
     m = np.array([vp[VM1], vp[VM2], vp[VM3]])
@@ -153,7 +143,6 @@ def beta1_rate(p_dot, w, nu_dot_, gamma_dot, R, nu, e, a, b, B, Ginv, y, pd1, pd
     return _mv(B_dot.T.copy(), y) + _mv(B.T.copy(), y_dot) + xi_dot
 
 
-@jit
 def pf_control(x, gamma, vp, pp, cp):
     """Steps 1-3 (and alpha3 for step 4): returns u1, u2 (3), alpha3, e (3).
 

@@ -11,6 +11,9 @@ meet at the communication points:
   at t_k, and integrates only the virtual target (gamma, and eta for Type I) over the step,
   with that vehicle state held.
 
+vehicle_step_py / controller_forces_py / target_advance_py state the physics (readable);
+the names without _py run the compiled kernels of kernels.py when numba is on.
+
 The composite CpfAuv instead evaluates the controller inside every RK4 stage.  Sampling the
 controller is what separates the two: O(h) in the trajectories, and unstable once h passes
 about 2 J_xx / k_z (the roll loop, z2' ~ -(k_z / J_xx) z2 = -40 1/s z2 with the defaults).
@@ -22,7 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import JIT_ENABLED
 from .closed_loop import INITIAL_PARAMS, PF_TYPE_I, PF_TYPE_II, SETUP_DEFAULTS, sub_steps
 from .params import CKETA, VEHICLE_PARAMS, vehicle_array
 from .pf_controller import pf_control
@@ -77,8 +80,7 @@ def vehicle_setup(values: Mapping[str, object]) -> tuple[np.ndarray, np.ndarray,
     return x0, vp, _positive_step(v["internal_step"])
 
 
-@jit
-def vehicle_step(x, u1, u2, dt, n_sub, vp):
+def vehicle_step_py(x, u1, u2, dt, n_sub, vp):
     """n_sub RK4 sub-steps of (7.1)-(7.2) with the forces (u1, u2) held; quaternion renormalised
     after each sub-step exactly as closed_loop_step does."""
     x = x.copy()
@@ -93,11 +95,26 @@ def vehicle_step(x, u1, u2, dt, n_sub, vp):
     return x
 
 
-def vehicle_advance(x: np.ndarray, forces, step_size: float, internal_step: float, vp: np.ndarray) -> np.ndarray:
-    """One communication step of the vehicle: forces = (force_x, torque_x, torque_y, torque_z)."""
+def vehicle_step(x, u1, u2, dt, n_sub, vp):
+    """vehicle_step_py, compiled when numba is on."""
+    if JIT_ENABLED:
+        from .kernels import vehicle_advance as kernel
+        return kernel(x, float(u1), float(u2[0]), float(u2[1]), float(u2[2]), float(dt), int(n_sub), vp)[0]
+    return vehicle_step_py(x, u1, u2, dt, n_sub, vp)
+
+
+def vehicle_advance(x: np.ndarray, forces, step_size: float, internal_step: float,
+                    vp: np.ndarray) -> tuple[np.ndarray, list[float]]:
+    """One communication step of the vehicle, forces = (force_x, torque_x, torque_y, torque_z):
+    the new state and its contract outputs."""
     n, dt = sub_steps(step_size, internal_step)
-    u2 = np.array([float(forces[1]), float(forces[2]), float(forces[3])])
-    return vehicle_step(x, float(forces[0]), u2, dt, n, vp)
+    f = [float(v) for v in forces]
+    if JIT_ENABLED:
+        from .kernels import vehicle_advance as kernel
+        x, out = kernel(x, f[0], f[1], f[2], f[3], dt, n, vp)
+        return x, out.tolist()
+    x = vehicle_step_py(x, f[0], np.array(f[1:4]), dt, n, vp)
+    return x, contract_outputs(x)
 
 
 def contract_outputs(x: np.ndarray) -> list[float]:
@@ -120,6 +137,16 @@ def state_from_contract(values) -> np.ndarray:
 
 def controller_forces(x: np.ndarray, gamma: float, vp_model: np.ndarray, pp: np.ndarray,
                       cp: np.ndarray) -> tuple[list[float], float, list[float]]:
+    """controller_forces_py, compiled when numba is on."""
+    if JIT_ENABLED:
+        from .kernels import state_control
+        v = state_control(x, float(gamma), vp_model, pp, cp).tolist()
+        return v[0:4], v[4], v[5:8]
+    return controller_forces_py(x, gamma, vp_model, pp, cp)
+
+
+def controller_forces_py(x: np.ndarray, gamma: float, vp_model: np.ndarray, pp: np.ndarray,
+                         cp: np.ndarray) -> tuple[list[float], float, list[float]]:
     """pf_control at (x, gamma): ([force_x, torque_x, torque_y, torque_z], alpha3, e (3))."""
     u1, u2, alpha3, e = pf_control(x, gamma, vp_model, pp, cp)
     return ([float(u1), float(u2[0]), float(u2[1]), float(u2[2])], float(alpha3),
@@ -138,6 +165,17 @@ def target_rhs(gamma: float, eta: float, x: np.ndarray, v_r: float, pf_type: int
 def target_advance(gamma: float, eta: float, x: np.ndarray, v_r: float, step_size: float,
                    internal_step: float, pf_type: int, vp_model: np.ndarray, pp: np.ndarray,
                    cp: np.ndarray) -> tuple[float, float]:
+    """target_advance_py, compiled when numba is on (Type I; Type II is one addition)."""
+    if JIT_ENABLED and pf_type == PF_TYPE_I:
+        from .kernels import target_advance as kernel
+        n, dt = sub_steps(step_size, internal_step)
+        return kernel(float(gamma), float(eta), x, float(v_r), dt, n, vp_model, pp, cp)
+    return target_advance_py(gamma, eta, x, v_r, step_size, internal_step, pf_type, vp_model, pp, cp)
+
+
+def target_advance_py(gamma: float, eta: float, x: np.ndarray, v_r: float, step_size: float,
+                      internal_step: float, pf_type: int, vp_model: np.ndarray, pp: np.ndarray,
+                      cp: np.ndarray) -> tuple[float, float]:
     """(gamma, eta) over one communication step with the vehicle state x held: RK4 sub-steps
     no longer than internal_step (Type II: gamma + v_r h exactly, eta stays 0)."""
     if pf_type == PF_TYPE_II:

@@ -11,14 +11,12 @@ import math
 
 import numpy as np
 
-from ._jit import jit
 from .params import (VB, VJ1, VJ2, VJ3, VKPP, VM1, VM2, VM3, VMQQ, VMUW, VNRR, VNUV,
                      VW, VXUU, VYUV, VYVV, VZB, VZUW, VZWW)
 
 N_STATE = 13
 
 
-@jit
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q[0], q[1], q[2], q[3]
     return np.array([
@@ -28,7 +26,6 @@ def quat_to_rot(q: np.ndarray) -> np.ndarray:
     ])
 
 
-@jit
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """ZYX (yaw-pitch-roll) Euler angles to quaternion."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
@@ -38,19 +35,16 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
-@jit
 def rot_to_euler(R: np.ndarray) -> tuple[float, float, float]:
     """Roll, pitch, yaw (ZYX convention) of a rotation body->NED."""
     pitch = -math.asin(min(1.0, max(-1.0, R[2, 0])))
     return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
 
 
-@jit
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-@jit
 def matvec(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A b for 3x3 A (explicit: numba's @ would need BLAS)."""
     return np.array([A[0, 0] * b[0] + A[0, 1] * b[1] + A[0, 2] * b[2],
@@ -58,7 +52,6 @@ def matvec(A: np.ndarray, b: np.ndarray) -> np.ndarray:
                      A[2, 0] * b[0] + A[2, 1] * b[1] + A[2, 2] * b[2]])
 
 
-@jit
 def matTvec(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A^T b for 3x3 A."""
     return np.array([A[0, 0] * b[0] + A[1, 0] * b[1] + A[2, 0] * b[2],
@@ -66,13 +59,11 @@ def matTvec(A: np.ndarray, b: np.ndarray) -> np.ndarray:
                      A[0, 2] * b[0] + A[1, 2] * b[1] + A[2, 2] * b[2]])
 
 
-@jit
 def skew(a: np.ndarray) -> np.ndarray:
     """S(a) of the paper: S(a) b = a x b."""
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
-@jit
 def f_nu(nu: np.ndarray, R: np.ndarray, vp: np.ndarray) -> np.ndarray:
     """Hydrodynamic drag and lift plus net weight-buoyancy force, in {B} (N)."""
     u, v, w = nu[0], nu[1], nu[2]
@@ -84,7 +75,6 @@ def f_nu(nu: np.ndarray, R: np.ndarray, vp: np.ndarray) -> np.ndarray:
     ])
 
 
-@jit
 def f_nu_rate(nu: np.ndarray, nu_dot: np.ndarray, R: np.ndarray, w_body: np.ndarray,
               vp: np.ndarray) -> np.ndarray:
     """d/dt f_nu along a motion with velocity rate nu_dot and R_dot = R S(w_body)."""
@@ -100,7 +90,6 @@ def f_nu_rate(nu: np.ndarray, nu_dot: np.ndarray, R: np.ndarray, w_body: np.ndar
     ])
 
 
-@jit
 def f_omega(nu: np.ndarray, omega: np.ndarray, R: np.ndarray, vp: np.ndarray) -> np.ndarray:
     """Rigid-body gyroscopic, hydrodynamic and restoring moments, in {B} (N m)."""
     u, v, w = nu[0], nu[1], nu[2]
@@ -118,7 +107,6 @@ def f_omega(nu: np.ndarray, omega: np.ndarray, R: np.ndarray, vp: np.ndarray) ->
     ])
 
 
-@jit
 def nu_dot(nu: np.ndarray, omega: np.ndarray, R: np.ndarray, u1: float, vp: np.ndarray) -> np.ndarray:
     """(7.2a): M nu_dot = -S(omega) M nu + f_nu + B1 u1."""
     mnu = np.array([vp[VM1] * nu[0], vp[VM2] * nu[1], vp[VM3] * nu[2]])
@@ -127,7 +115,6 @@ def nu_dot(nu: np.ndarray, omega: np.ndarray, R: np.ndarray, u1: float, vp: np.n
     return np.array([rhs[0] / vp[VM1], rhs[1] / vp[VM2], rhs[2] / vp[VM3]])
 
 
-@jit
 def vehicle_rhs(x: np.ndarray, u1: float, u2: np.ndarray, vp: np.ndarray) -> np.ndarray:
     """dx/dt of (7.1)-(7.2); the quaternion obeys q_dot = q (x) (0, omega) / 2."""
     q = x[3:7]
