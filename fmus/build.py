@@ -4,14 +4,23 @@ Each FMU bundles its slave script, cpf_fmu_support.py and the physics package (a
 `cpf_physics`, a name unlikely to clash with the host's modules).  A sidecar
 `<Name>.fmu.sha256` holds the hash of every source that went in; a build is stale when
 that hash changes.
+
+pythonfmu imports the slave script (and so `cpf_physics`, `cpf_fmu_support`) from its temporary
+build folder to write the model description; `build_one` drops those modules again, or an
+FMU instantiated later in the same process would run the build's copy instead of its own.
+`precompile` compiles the physics kernels once for this machine and source version (numba's
+cache is shared by the source tree and every FMU's bundled copy, fmus/physics/jit_cache.py).
 """
 from __future__ import annotations
 
 import hashlib
 import shutil
+import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import pythonfmu
 from pythonfmu import FmuBuilder
@@ -55,11 +64,17 @@ def is_current(source: FmuSource, build_dir: Path) -> bool:
 def build_one(source: FmuSource, build_dir: Path) -> Path:
     build_dir = Path(build_dir)
     build_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="cpf_build_") as tmp:
-        bundled = Path(tmp) / "cpf_physics"
-        shutil.copytree(PHYSICS, bundled, ignore=shutil.ignore_patterns("__pycache__"))
-        out = FmuBuilder.build_FMU(source.script, dest=fmu_path(build_dir, source.name),
-                                   project_files=[bundled, SUPPORT])
+    before = set(sys.modules)
+    try:
+        with tempfile.TemporaryDirectory(prefix="cpf_build_") as tmp:
+            bundled = Path(tmp) / "cpf_physics"
+            shutil.copytree(PHYSICS, bundled, ignore=shutil.ignore_patterns("__pycache__"))
+            out = FmuBuilder.build_FMU(source.script, dest=fmu_path(build_dir, source.name),
+                                       project_files=[bundled, SUPPORT])
+    finally:  # the build's imports of the bundled modules must not outlive it (see above)
+        for name in set(sys.modules) - before:
+            if name.split(".")[0] in ("cpf_physics", "cpf_fmu_support", source.script.stem):
+                del sys.modules[name]
     fmu_path(build_dir, source.name + ".fmu").with_suffix(".sha256").write_text(source_hash(source) + "\n")
     return Path(out)
 
@@ -72,3 +87,35 @@ def build_all(build_dir: Path, force: bool = False) -> dict[str, Path]:
             build_one(source, build_dir)
         paths[source.name] = fmu_path(build_dir, source.name)
     return paths
+
+
+def precompile(progress: Callable[[str], None] | None = None) -> bool:
+    """Compile (or load) every kernel signature the FMUs call, into the shared numba cache.
+
+    Returns True when it compiled something.  `progress` gets one line before compiling and
+    one after; nothing is said when the cache is already warm or numba is off.
+    """
+    from fmus.physics import jit_cache
+    if not jit_cache.jit_enabled() or jit_cache.is_warm():
+        return False
+    if progress:
+        progress(f"cpf: compiling the physics kernels (numba, once per machine and source version) "
+                 f"into {jit_cache.cache_dir()} ...")
+    started = time.perf_counter()
+    _call_every_kernel()
+    if progress:
+        progress(f"cpf: physics compiled in {time.perf_counter() - started:.1f} s")
+    return True
+
+
+def _call_every_kernel() -> None:
+    """One call of each entry point with the argument types the FMUs pass (fmus/physics/*)."""
+    from fmus.physics import closed_loop as cl
+    from fmus.physics import split
+    setup = cl.auv_setup({"pf_type": cl.PF_TYPE_I})
+    y, _ = cl.advance(setup.y0, 0.5, 0.1, setup)
+    cl.outputs(y, 0.5, setup)
+    x = y[0:split.N_STATE].copy()
+    split.vehicle_advance(x, [0.0, 0.0, 0.0, 0.0], 0.1, 0.05, setup.vehicle)
+    split.controller_forces(x, 0.0, setup.vehicle, setup.path, setup.control)
+    split.target_advance(0.0, 0.0, x, 0.5, 0.1, 0.05, cl.PF_TYPE_I, setup.vehicle, setup.path, setup.control)

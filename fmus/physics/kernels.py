@@ -305,29 +305,44 @@ def _closed_rhs(y, v_r, pf_type, vp_plant, vp_model, pp, cp, out):
 
 
 @jit
-def _rk4(y, n, dt, k, stage, kind, v_r, pf_type, vp_plant, vp_model, pp, cp, u1, u2):
-    """n RK4 sub-steps of y in place (kind 0: closed loop; 1: vehicle with forces held),
-    the quaternion renormalised after each; k (4, n) and stage (n) are work buffers."""
-    size = y.shape[0]
+def _stage(y, k, s, dt, stage):
+    """The state at which RK4 stage s (0-3) evaluates the derivative, into stage."""
+    h = 0.0 if s == 0 else (dt if s == 3 else 0.5 * dt)
+    for i in range(y.shape[0]):
+        stage[i] = y[i] if s == 0 else y[i] + h * k[s - 1, i]
+
+
+@jit
+def _combine(y, k, dt):
+    """y += dt/6 (k1 + 2 k2 + 2 k3 + k4), then the quaternion back on the unit sphere."""
+    h6 = dt / 6.0
+    for i in range(y.shape[0]):
+        y[i] = y[i] + h6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+    qn = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
+    for i in range(3, 7):
+        y[i] = y[i] / qn
+
+
+@jit
+def _rk4_closed(y, n, dt, v_r, pf_type, vp_plant, vp_model, pp, cp):
+    """closed_loop.closed_loop_step_py on y in place (one work buffer for the stages)."""
+    k, stage = np.empty((4, y.shape[0])), np.empty(y.shape[0])
     for _ in range(n):
         for s in range(4):
-            if s == 0:
-                for i in range(size):
-                    stage[i] = y[i]
-            else:
-                h = dt if s == 3 else 0.5 * dt
-                for i in range(size):
-                    stage[i] = y[i] + h * k[s - 1, i]
-            if kind == 0:
-                _closed_rhs(stage, v_r, pf_type, vp_plant, vp_model, pp, cp, k[s])
-            else:
-                _vehicle_rhs(stage, u1, u2, vp_plant, k[s])
-        h6 = dt / 6.0
-        for i in range(size):
-            y[i] = y[i] + h6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-        qn = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
-        for i in range(3, 7):
-            y[i] = y[i] / qn
+            _stage(y, k, s, dt, stage)
+            _closed_rhs(stage, v_r, pf_type, vp_plant, vp_model, pp, cp, k[s])
+        _combine(y, k, dt)
+
+
+@jit
+def _rk4_vehicle(x, n, dt, u1, u2, vp):
+    """split.vehicle_step_py on x in place, the forces (u1, u2) held."""
+    k, stage = np.empty((4, x.shape[0])), np.empty(x.shape[0])
+    for _ in range(n):
+        for s in range(4):
+            _stage(x, k, s, dt, stage)
+            _vehicle_rhs(stage, u1, u2, vp, k[s])
+        _combine(x, k, dt)
 
 
 @jit
@@ -349,9 +364,7 @@ def _write_outputs(y, v_r, vp, pp, cp, out):
 def closed_loop_advance(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp):
     """(y after n_sub RK4 sub-steps of size dt, the outputs there): closed_loop_step + outputs."""
     y = y.copy()
-    size = y.shape[0]
-    _rk4(y, n_sub, dt, np.empty((4, size)), np.empty(size), 0, v_r, pf_type, vp_plant, vp_model, pp, cp,
-         0.0, (0.0, 0.0, 0.0))
+    _rk4_closed(y, n_sub, dt, v_r, pf_type, vp_plant, vp_model, pp, cp)
     out = np.empty(N_OUTPUTS)
     _write_outputs(y, v_r, vp_model, pp, cp, out)
     return y, out
@@ -368,9 +381,7 @@ def closed_loop_outputs(y, v_r, vp_model, pp, cp):
 def vehicle_advance(x, u1, u2x, u2y, u2z, dt, n_sub, vp):
     """(x after split.vehicle_step, its 12 contract outputs)."""
     x = x.copy()
-    size = x.shape[0]
-    _rk4(x, n_sub, dt, np.empty((4, size)), np.empty(size), 1, 0.0, 0, vp, vp, vp, vp,
-         u1, (u2x, u2y, u2z))
+    _rk4_vehicle(x, n_sub, dt, u1, (u2x, u2y, u2z), vp)
     out = np.empty(N_CONTRACT)
     roll, pitch, yaw = _euler(_rot((x[3], x[4], x[5], x[6])))
     out[0], out[1], out[2] = x[0], x[1], x[2]
