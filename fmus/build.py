@@ -14,7 +14,9 @@ cache is shared by the source tree and every FMU's bundled copy, fmus/physics/ji
 from __future__ import annotations
 
 import hashlib
+import importlib
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -90,28 +92,34 @@ def build_all(build_dir: Path, force: bool = False) -> dict[str, Path]:
 
 
 def precompile(progress: Callable[[str], None] | None = None) -> bool:
-    """Compile (or load) every kernel signature the FMUs call, into the shared numba cache.
+    """Compile every kernel signature the FMUs call into the shared numba cache, for the
+    physics as the FMUs bundle it (`cpf_physics`, in a child process).
 
-    Returns True when it compiled something.  `progress` gets one line before compiling and
-    one after; nothing is said when the cache is already warm or numba is off.
+    Returns True when it compiled.  `progress` gets one line before compiling and one after;
+    nothing is said when the cache is already warm or numba is off.
     """
     from fmus.physics import jit_cache
     if not jit_cache.jit_enabled() or jit_cache.is_warm():
         return False
     if progress:
-        progress(f"cpf: compiling the physics kernels (numba, once per machine and source version) "
-                 f"into {jit_cache.cache_dir()} ...")
+        progress(f"cpf: compiling the physics (numba, once per machine and source version) into "
+                 f"{jit_cache.cache_dir()} ...")
     started = time.perf_counter()
-    _call_every_kernel()
+    with tempfile.TemporaryDirectory(prefix="cpf_compile_") as tmp:
+        shutil.copytree(PHYSICS, Path(tmp) / jit_cache.FMU_PACKAGE, ignore=shutil.ignore_patterns("__pycache__"))
+        code = (f"import sys; sys.path.insert(0, {tmp!r}); import fmus.build as b; "
+                f"b.call_every_kernel({jit_cache.FMU_PACKAGE!r})")
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=HERE.parent)
     if progress:
         progress(f"cpf: physics compiled in {time.perf_counter() - started:.1f} s")
     return True
 
 
-def _call_every_kernel() -> None:
-    """One call of each entry point with the argument types the FMUs pass (fmus/physics/*)."""
-    from fmus.physics import closed_loop as cl
-    from fmus.physics import split
+def call_every_kernel(package: str) -> None:
+    """One call of each kernel entry point of the physics imported as `package`, with the
+    argument types the FMUs pass (so numba compiles, or loads, exactly those signatures)."""
+    cl = importlib.import_module(f"{package}.closed_loop")
+    split = importlib.import_module(f"{package}.split")
     setup = cl.auv_setup({"pf_type": cl.PF_TYPE_I})
     y, _ = cl.advance(setup.y0, 0.5, 0.1, setup)
     cl.outputs(y, 0.5, setup)

@@ -31,7 +31,7 @@ def _install_locator() -> None:
 
     class _SharedCacheLocator(_CacheLocator):
         _stamp = bytes.fromhex(source_stamp())
-        _path = str(cache_dir())
+        _path = str(cache_dir(HERE, __package__))
 
         def __init__(self, py_func, py_file):
             self._lineno = py_func.__code__.co_firstlineno

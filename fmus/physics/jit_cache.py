@@ -5,10 +5,14 @@ the source tree, and every FMU's bundled copy (`cpf_physics`, extracted anywhere
 the same stamp, so they share one compile per machine.  numba names a cache entry by file
 stem, qualname and first line, and keys it by signature, CPU and bytecode hash; the index
 carries the source stamp (here: the hash of every source of this package, so a change in
-any file invalidates all of them).  None of these depend on the package's path or name.
+any file invalidates all of them).  None of these depend on the package's path; but an entry
+names the module whose globals it uses (numba's environment), and loading it imports that
+module by name, so entries are kept apart per package name: every FMU's copy is
+`cpf_physics` (one compile for all FMU kinds and nodes), the source tree `fmus.physics`.
 
 Folder: $CPF_NUMBA_CACHE_DIR if set, else $NUMBA_CACHE_DIR/cpf-cosim if numba's own cache
-override is set, else $XDG_CACHE_HOME (or ~/.cache)/cpf-cosim/numba; then /<source stamp>.
+override is set, else $XDG_CACHE_HOME (or ~/.cache)/cpf-cosim/numba; then
+/<source stamp>/<package name>.
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ import os
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+FMU_PACKAGE = "cpf_physics"  # the name fmus/build.py bundles the physics under
 CACHE_ENV = "CPF_NUMBA_CACHE_DIR"
 # The compiled entry points the FMUs call (fmus/physics/kernels.py); precompile covers them.
 ENTRY_POINTS = ("closed_loop_advance", "closed_loop_outputs", "vehicle_advance", "state_control",
@@ -48,15 +53,16 @@ def cache_root() -> Path:
     return Path(base).expanduser() / "cpf-cosim" / "numba"
 
 
-def cache_dir(package_dir: Path = HERE) -> Path:
-    """The compiled code of the physics package in package_dir (default: this one)."""
-    return cache_root() / source_stamp(package_dir)[:20]
+def cache_dir(package_dir: Path = HERE, package: str = FMU_PACKAGE) -> Path:
+    """The compiled code of the physics sources in package_dir imported as `package`."""
+    return cache_root() / source_stamp(package_dir)[:20] / package
 
 
-def is_warm(package_dir: Path = HERE) -> bool:
-    """True when running the physics in package_dir will not compile: numba is off, or every
-    entry point has a cache index in the shared folder (written when it was compiled)."""
+def is_warm(package_dir: Path = HERE, package: str = FMU_PACKAGE) -> bool:
+    """True when running the physics in package_dir (e.g. an extracted FMU's
+    resources/cpf_physics) will not compile: numba is off, or every entry point has a cache
+    index in the shared folder (written when it was compiled)."""
     if not jit_enabled():
         return True
-    folder = cache_dir(package_dir)
+    folder = cache_dir(package_dir, package)
     return all(any(folder.glob(f"kernels.{name}-*.nbi")) for name in ENTRY_POINTS)

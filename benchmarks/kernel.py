@@ -1,0 +1,156 @@
+"""Physics kernel cost: compiled (numba) against the pure-Python statement of the same physics.
+
+    .venv/bin/python benchmarks/kernel.py [--before REV] [--first-run] [--json FILE]
+
+1. One communication step (h = 0.1 s, two RK4 sub-steps) of one AUV with its PF controller,
+   as CpfAuv's do_step calls it (cl.advance: new state and outputs), against the readable
+   functions CPF_NO_JIT=1 runs (closed_loop_step_py + outputs_py), timed in this process.
+   Also the split FMUs' step (vehicle_advance + controller_forces, and target_advance for
+   Type I).  Goal: compiled / pure Python <= 1/300.
+2. --before REV: the same figures for the code at git revision REV (a temporary worktree;
+   its numba cache compiles there first), so before and after are timed in one run.
+3. --first-run: `cpf run` of the paper scenario with a fresh build folder and an empty
+   numba cache, then again: wall of both, their ratio (goal <= 1.5) and whether the second
+   compiled anything (new or changed files in the cache folder).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_AUV2 = {"z0": -5.0, "init_x": 5.0, "init_y": -15.0, "init_z": 0.0}  # scenarios/paper-fig5.toml
+
+
+def per_call(fn, min_time: float = 0.5) -> float:
+    """Best of 5 timings of fn, each repeated to last about min_time / 5 s (seconds per call)."""
+    fn()
+    n, t0 = 1, time.perf_counter()
+    while time.perf_counter() - t0 < min_time / 5:
+        fn()
+        n += 1
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best
+
+
+def kernel_figures() -> dict:
+    """Microseconds per communication step; runs in the tree on sys.path[0] (this or --before)."""
+    from fmus.physics import closed_loop as cl
+    from fmus.physics import split
+    figures = {}
+    for label, start in (("type_II", PAPER_AUV2), ("type_I", {**PAPER_AUV2, "pf_type": 1})):
+        setup = cl.auv_setup(start)
+        y = cl.step(setup.y0, 0.5, 10.0, setup)  # a state on the way to the path
+        n, dt = cl.sub_steps(0.1, setup.internal_step)
+        s = (setup.vehicle, setup.path, setup.control)
+        py_step = getattr(cl, "closed_loop_step_py", None)
+        py_out = getattr(cl, "outputs_py", None)
+        if hasattr(cl, "advance"):
+            compiled = lambda: cl.advance(y, 0.5, 0.1, setup)  # noqa: E731
+        else:  # before: CpfAuv called step, then outputs
+            compiled = lambda: cl.outputs(cl.step(y, 0.5, 0.1, setup), 0.5, setup)  # noqa: E731
+        row = {"compiled_us": per_call(compiled) * 1e6}
+        if py_step is not None:
+            row["python_us"] = per_call(lambda: py_out(py_step(y, 0.5, dt, n, setup.pf_type, setup.vehicle,
+                                                              *s), 0.5, setup), 2.0) * 1e6
+        x = y[0:13].copy()
+        forces = split.controller_forces(x, y[13], *s)[0]
+        if hasattr(split, "contract_outputs"):
+            def split_step():
+                split.vehicle_advance(x, forces, 0.1, 0.05, setup.vehicle)
+                split.controller_forces(x, y[13], *s)
+                split.target_advance(y[13], 0.0, x, 0.5, 0.1, 0.05, setup.pf_type, *s)
+            row["split_compiled_us"] = per_call(split_step) * 1e6
+        if hasattr(split, "vehicle_step_py"):
+            def split_py():
+                split.contract_outputs(split.vehicle_step_py(x, forces[0], x[0:3] * 0.0 + forces[1:], 0.05, 2,
+                                                             setup.vehicle))
+                split.controller_forces_py(x, y[13], *s)
+                split.target_advance_py(y[13], 0.0, x, 0.5, 0.1, 0.05, setup.pf_type, *s)
+            row["split_python_us"] = per_call(split_py, 2.0) * 1e6
+        figures[label] = row
+    return figures
+
+
+def run_child(tree: Path, env: dict | None = None) -> dict:
+    code = (f"import sys, json; sys.path.insert(0, {str(tree)!r}); sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); "
+            "import kernel; print(json.dumps(kernel.kernel_figures()))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tree, env={**os.environ, **(env or {})},
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def before_figures(rev: str) -> dict:
+    with tempfile.TemporaryDirectory(prefix="cpf-bench-before-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True,
+                       capture_output=True)
+        try:
+            jit = run_child(tree)
+            py = run_child(tree, {"CPF_NO_JIT": "1"})
+            return {label: {"compiled_us": jit[label]["compiled_us"], "python_us": py[label]["compiled_us"]}
+                    for label in jit}
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=True)
+
+
+def cache_files(folder: Path) -> dict[str, float]:
+    return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+
+
+def first_run_figures() -> dict:
+    with tempfile.TemporaryDirectory(prefix="cpf-bench-first-") as tmp:
+        env = {**os.environ, "CPF_NUMBA_CACHE_DIR": f"{tmp}/numba"}
+        walls, compiled = [], []
+        for i in range(2):
+            before = cache_files(Path(tmp) / "numba")
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "cosim.cli", "--build-dir", f"{tmp}/build", "run",
+                            "scenarios/paper-fig5.toml", "--out", f"{tmp}/out{i}", "--no-plots", "--no-progress"],
+                           cwd=ROOT, env=env, check=True, capture_output=True)
+            walls.append(time.perf_counter() - t0)
+            compiled.append(cache_files(Path(tmp) / "numba") != before)
+    return {"first_s": walls[0], "warm_s": walls[1], "ratio": walls[0] / walls[1],
+            "first_compiled": compiled[0], "second_compiled": compiled[1]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", metavar="REV", help="also time the code at this git revision")
+    ap.add_argument("--first-run", action="store_true", help="time a cold and a warm `cpf run` of the paper")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    from fmus.build import precompile
+    precompile(lambda line: print(line, flush=True))
+    figures = {"cpu_count": os.cpu_count(), "loadavg": os.getloadavg(), "after": kernel_figures()}
+    if args.before:
+        figures["before"] = before_figures(args.before)
+    for when in ("before", "after"):
+        for label, row in figures.get(when, {}).items():
+            ratio = row["python_us"] / row["compiled_us"]
+            print(f"{when:6s} {label:7s} AUV step: compiled {row['compiled_us']:8.1f} us, pure Python "
+                  f"{row['python_us']:8.1f} us: 1/{ratio:.0f} (goal 1/300)")
+            if "split_python_us" in row:
+                print(f"{'':6s} {label:7s} split step: compiled {row['split_compiled_us']:6.1f} us, pure Python "
+                      f"{row['split_python_us']:8.1f} us: 1/{row['split_python_us'] / row['split_compiled_us']:.0f}")
+    if args.first_run:
+        f = figures["first_run"] = first_run_figures()
+        print(f"first run {f['first_s']:.1f} s (compiled: {f['first_compiled']}), warm run {f['warm_s']:.1f} s "
+              f"(compiled: {f['second_compiled']}): ratio {f['ratio']:.2f} (goal 1.5)")
+    if args.json:
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
