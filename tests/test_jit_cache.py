@@ -44,9 +44,10 @@ def test_importing_parameters_or_the_package_imports_no_numba() -> None:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not jit_cache.jit_enabled(), reason="numba is off: nothing compiles")
-def test_second_run_of_a_fresh_build_compiles_nothing(tmp_path) -> None:
+def test_second_run_of_a_fresh_build_compiles_nothing(tmp_path, monkeypatch) -> None:
     cache = tmp_path / "numba"
-    env = {**os.environ, jit_cache.CACHE_ENV: str(cache)}
+    monkeypatch.setenv(jit_cache.CACHE_ENV, str(cache))  # here too: cache_dir() below reads it
+    env = dict(os.environ)
 
     def run(i: int) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "cosim.cli", "--build-dir", str(tmp_path / "build"), "run",
