@@ -16,9 +16,10 @@ def _default(options_class, name: str):
 
 
 def _cmd_build(args) -> int:
-    from fmus.build import build_all
+    from fmus.build import build_all, precompile
     for name, path in build_all(args.build_dir, force=args.force).items():
         print(f"{name}: {path}")
+    precompile(progress=lambda line: print(line, file=sys.stderr, flush=True))
     if args.examples:  # the third-party-style C vehicle (needs gcc)
         from fmus.external.build_c import build_c_vehicle
         for kind in ("cs", "me"):

@@ -79,8 +79,7 @@ def run_reference(scn: Scenario, results_csv: Path) -> np.ndarray:
             recorder.append(row)
             if k < n_steps:
                 for n in names:
-                    ys[n] = cl.step(ys[n], v_r[n], grid.step, setups[n])
-                    outs[n] = cl.outputs(ys[n], v_r[n], setups[n])
+                    ys[n], outs[n] = cl.advance(ys[n], v_r[n], grid.step, setups[n])   # as CpfAuv's do_step
     finally:
         recorder.close()
     return recorder.rows

@@ -9,13 +9,14 @@ import json
 import os
 import secrets
 import signal
+import sys
 import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmus.build import build_all
+from fmus.build import build_all, precompile
 from network.emulator import InProcessNetwork
 from theory.results import TheoryResult
 
@@ -96,6 +97,7 @@ def _initial_position(sv, extract_dir: Path) -> dict[str, float]:
 def load_run(scenario_path: Path, build_dir: Path, overrides=()):
     """Build what is missing, load the FMUs' descriptions, the scenario and its System."""
     fmus = build_all(build_dir)
+    precompile(progress=lambda line: print(line, file=sys.stderr, flush=True))   # once per machine
     extract_dir = Path(build_dir) / "extracted"
     models = {name: load_model(path, extract_dir) for name, path in fmus.items()}
     def load_vehicle(path: Path):
@@ -126,17 +128,6 @@ def theory_of(scn) -> TheoryResult:
     pf_types = {v: int(start.get("pf_type", 2)) for v, start in scn.vehicles.items()}
     return analyze(scn.plan, list(scn.vehicles), int(round(scn.stop_time / scn.step)), scn.step,
                    k=scn.k, v_L=scn.v_L, tau=scn.tau, law=scn.law, pf_types=pf_types)
-
-
-def _warn_if_cold(models) -> None:
-    """The first run after a build compiles the physics (numba): say so, or it looks hung."""
-    import sys
-    compiled = {"CpfAuv", "CpfVehicle", "CpfPathFollower"}  # those that run jitted kernels
-    cold = [m.model_identifier for m in models if m.model_identifier in compiled
-            and not any((m.unzip_dir / "resources" / "cpf_physics" / "__pycache__").glob("*.nbi"))]
-    if cold:
-        print(f"cpf: first run of {', '.join(sorted(cold))} since it was built: compiling its physics "
-              "(numba, about 30 s each, cached afterwards)", file=sys.stderr, flush=True)
 
 
 def _warn_direct_feedthrough(scn) -> None:
@@ -206,8 +197,6 @@ def _drive(driver: Driver) -> None:
 
 def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     fmus, models_by_name, scn, system = load_run(scenario_path, options.build_dir, options.overrides)
-    used = {Path(spec.fmu) for spec in system.instances}
-    _warn_if_cold([m for m in models_by_name.values() if m.path in used])
     _warn_direct_feedthrough(scn)
     placement = _checked_placement(scn, system, options.distributed)
     grid = StepGrid.from_stop_time(scn.stop_time, scn.step)
