@@ -1,0 +1,137 @@
+"""One error type and one formatter for every configuration file (scenario, mapping, deployment).
+
+A message names the file, the key path (``network.outage.period``), what was expected and what
+was given, and for an unknown name the nearest known ones ("did you mean ...?").
+"""
+from __future__ import annotations
+
+import difflib
+import re
+import tomllib
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+from pydantic_core import PydanticCustomError
+
+TAG = "~"  # loc elements of our tagged unions start with this; they are not keys of the file
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid: ``[source: ]path: what``."""
+
+    def __init__(self, path: str, what: str, source: Path | str | None = None) -> None:
+        self.path, self.what, self.source = path, what, source
+        text = f"{path}: {what}" if path else what
+        super().__init__(f"{source}: {text}" if source is not None else text)
+
+    def located(self, source: Path | str, cls: type[ConfigError] | None = None) -> ConfigError:
+        """The same error, naming the file (as ``cls``, default this error's class)."""
+        return (cls or type(self))(self.path, self.what, source)
+
+
+class NetworkConfigError(ConfigError):
+    """The [network] table is invalid."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file is invalid."""
+
+
+class MappingError(ConfigError):
+    """A mapping onto the vehicle contract is invalid."""
+
+
+class DeploymentError(ConfigError):
+    """A deployment file is invalid."""
+
+
+def nearest(word: str, choices: Iterable[str], n: int = 3, cutoff: float = 0.6) -> list[str]:
+    """The names in ``choices`` closest to ``word`` (the project's one "did you mean" rule)."""
+    return difflib.get_close_matches(word, list(choices), n=n, cutoff=cutoff)
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    near = nearest(word, choices)
+    return f"; did you mean {', '.join(near)}?" if near else ""
+
+
+def unknown_key(key: str, allowed: Sequence[str]) -> str:
+    return f"unknown key{did_you_mean(key, allowed)} (allowed: {', '.join(allowed)})"
+
+
+def fail(what: str, key: str | int | None = None) -> PydanticCustomError:
+    """An error to raise inside a validator; ``key`` extends the key path of the value."""
+    return PydanticCustomError("cpf", "{what}", {"what": what, "key": key})
+
+
+def join_path(*parts: Any) -> str:
+    out = ""
+    for p in parts:
+        if p is None or p == "" or (isinstance(p, str) and (p.startswith(TAG) or p == "[key]")):
+            continue
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def _choices(expected: str) -> str:
+    return ", ".join(re.findall(r"'([^']*)'", expected)) or expected
+
+
+_TYPE_WORDS = {
+    "float_type": "a finite number", "finite_number": "a finite number", "float_parsing": "a finite number",
+    "int_type": "an integer", "int_from_float": "an integer", "int_parsing": "an integer",
+    "bool_type": "true or false", "bool_parsing": "true or false",
+    "string_type": "a string", "model_type": "a table", "model_attributes_type": "a table",
+    "dict_type": "a table", "list_type": "a list", "tuple_type": "a list",
+}
+
+
+def describe(err: Any) -> tuple[str, str]:
+    """(key path, what was wrong) of one pydantic error."""
+    loc, kind, ctx, got = err["loc"], err["type"], err.get("ctx") or {}, err.get("input")
+    if kind == "cpf":
+        return join_path(*loc, ctx.get("key")), ctx["what"]
+    if kind == "cpf_choice":  # a table whose `key` picks its kind (loss.model)
+        key = ctx["key"]
+        if not isinstance(got, dict) or key not in got:
+            return join_path(*loc, key), f"required key is missing (one of {ctx['choices']})"
+        return join_path(*loc, key), f"expected one of {ctx['choices']}, got {got[key]!r}"
+    if kind == "missing":
+        return join_path(*loc), "required key is missing"
+    if kind == "extra_forbidden":
+        return join_path(*loc), "unknown key"
+    if kind == "literal_error":
+        if loc and loc[-1] == f"{TAG}none":
+            return join_path(*loc), f'expected a table or "none", got {got!r}'
+        return join_path(*loc), f"expected one of {_choices(ctx.get('expected', ''))}, got {got!r}"
+    if kind in _TYPE_WORDS:
+        return join_path(*loc), f"expected {_TYPE_WORDS[kind]}, got {got!r}"
+    return join_path(*loc), f"{err['msg']}, got {got!r}"
+
+
+def from_validation(exc: ValidationError, prefix: str = "", cls: type[ConfigError] = ConfigError,
+                    source: Path | str | None = None) -> ConfigError:
+    """The first error of a pydantic validation, as one of ours (the file stops at one error)."""
+    path, what = describe(exc.errors(include_url=False)[0])
+    return cls(join_path(prefix, path) if prefix else path, what, source)
+
+
+def read_toml(path: Path | str, what: str, cls: type[ConfigError] = ConfigError) -> dict[str, Any]:
+    """A TOML file as a dict; a missing, non-UTF-8 or malformed file is an error naming it."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise cls("", f"no such {what} file", path) from None
+    except IsADirectoryError:
+        raise cls("", f"no such {what} file (a directory)", path) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise cls("", f"not UTF-8 text (byte {exc.start}): a TOML file must be UTF-8", path) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise cls("", f"not valid TOML: {exc}", path) from None
