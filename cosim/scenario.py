@@ -1,37 +1,38 @@
 """Scenario files (TOML): load, validate, and translate vehicles into a System.
 
-Layout (see scenarios/paper-fig5.toml and docs/scenario.md):
+Layout (see scenarios/paper-fig5.toml and docs/scenarios.md; models in cosim/config/scenario.py):
   [run]              name, stop_time (s), step (s), transient (s), record
   [coordination]     law ("5.1" | "6.1" | "6.9"), k (1/s), v_L (1/s), tau (s, default network.delay)
-  [network]          topology, delay, gate, outage, links (network/schedule.py)
+  [network]          topology, delay, gate, outage, links (cosim/config/network.py)
   [vehicle_defaults] AUV FMU parameters shared by every vehicle
   [vehicles.<name>]  AUV FMU parameters of one vehicle (override the defaults)
 Every unknown key, wrong type or bad value is an error naming the file and the key.
 """
 from __future__ import annotations
 
-import difflib
-import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from fmus.physics.coordination import LAWS
-from network.schedule import NetworkConfigError, NetworkPlan, plan_from_config
+from fmus.contract import COORDINATION_LAWS as LAWS
+from fmus.contract import CONTRACT_INPUT_NAMES as CONTRACT_INPUTS
+from fmus.contract import CONTRACT_OUTPUT_NAMES as CONTRACT_OUTPUTS
+from network.schedule import NetworkPlan
 
-from .fmu import ModelInfo
+from .config.errors import ConfigError, ScenarioError, did_you_mean, nearest
+from .config.network_plan import build_plan
+from .config.mapping import MappingTable
+from .config.params import check_params
+from .config.scenario import SECTIONS, SPLIT_KEYS, ScenarioFile, Vehicle, apply_overrides, read_scenario
+from .engine.grid import GridError, StepGrid
+from .mapping import mapping_from_table
 from .engine.system import Connection, InstanceSpec, Publication, Subscription, System
 
-SECTIONS = ("run", "coordination", "network", "vehicle_defaults", "vehicles")
-RUN_KEYS = ("name", "stop_time", "step", "transient", "record")
-COORDINATION_KEYS = ("law", "k", "v_L", "tau")
+__all__ = ["Catalog", "SECTIONS", "SPLIT_KEYS", "Scenario", "ScenarioError", "SplitVehicle", "apply_overrides",
+           "build_system", "load_scenario"]
 DEFAULT_RECORD = ("gamma", "gamma_dot", "x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w",
                   "p", "q", "r", "e_x", "e_y", "e_z", "e_norm", "u1", "u2_x", "u2_y", "u2_z")
 MAX_NEIGHBOURS = 16  # slots of the coordination FMU
-
-
-class ScenarioError(ValueError):
-    pass
 
 
 @dataclass(frozen=True)
@@ -48,13 +49,9 @@ class Scenario:
     tau: float
     network: Mapping[str, Any]
     plan: NetworkPlan
-    vehicles: Mapping[str, Mapping[str, Any]]   # name -> AUV (or path follower) start values
+    vehicles: Mapping[str, dict[str, Any]]   # name -> AUV (or path follower) start values
     raw: Mapping[str, Any]
-    split: Mapping[str, "SplitVehicle"] = None  # vehicles with their own dynamics FMU
-
-    def __post_init__(self) -> None:
-        if self.split is None:
-            object.__setattr__(self, "split", {})
+    split: Mapping[str, "SplitVehicle"] = field(default_factory=dict)  # vehicles with their own dynamics FMU
 
 
 @dataclass(frozen=True)
@@ -68,194 +65,119 @@ class SplitVehicle:
 @dataclass(frozen=True)
 class Catalog:
     """The FMUs a scenario may use: ours by name, users' by path."""
-    auv: ModelInfo
-    path_follower: ModelInfo | None = None
-    vehicle: ModelInfo | None = None
+    auv: Any                               # ModelInfo of CpfAuv
+    path_follower: Any = None
+    vehicle: Any = None
     load: Any = None                       # Path -> ModelInfo, for a user's vehicle FMU
 
 
-def _err(source: Path, key: str, what: str) -> ScenarioError:
-    return ScenarioError(f"{source}: {key}: {what}")
-
-
-def _check_keys(source: Path, table: Mapping, allowed: Sequence[str], where: str) -> None:
-    for key in table:
-        if key not in allowed:
-            near = difflib.get_close_matches(key, allowed, n=3)
-            hint = f"; did you mean {', '.join(near)}?" if near else ""
-            raise _err(source, f"{where}.{key}" if where else key,
-                       f"unknown key{hint} (allowed: {', '.join(allowed)})")
-
-
-def _number(source: Path, table: Mapping, key: str, where: str, default: float | None = None,
-            positive: bool = False) -> float:
-    if key not in table:
-        if default is None:
-            raise _err(source, f"{where}.{key}", "missing (expected a number)")
-        return default
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _err(source, f"{where}.{key}", f"expected a number, got {type(value).__name__} {value!r}")
-    if positive and not value > 0:
-        raise _err(source, f"{where}.{key}", f"expected a positive number, got {value}")
-    return float(value)
-
-
-def apply_overrides(raw: dict, overrides: Sequence[str], source: Path) -> dict:
-    """--set a.b.c=value: the value is read as TOML (3, 0.5, true, "text", [1, 2])."""
-    for item in overrides:
-        if "=" not in item:
-            raise ScenarioError(f"--set {item!r}: expected key=value, e.g. network.delay=2.0")
-        path, text = item.split("=", 1)
-        try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text  # bare words are strings
-        node = raw
-        parts = path.strip().split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"--set {item!r}: {part} is not a table in {source}")
-        node[parts[-1]] = value
-    return raw
-
-
-def load_scenario(path: Path, catalog: "Catalog | ModelInfo", overrides: Sequence[str] = ()) -> Scenario:
-    if isinstance(catalog, ModelInfo):
+def load_scenario(path: Path, catalog: Any, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, validate and check a scenario against the FMUs of ``catalog`` (or a CpfAuv ModelInfo)."""
+    if not isinstance(catalog, Catalog):
         catalog = Catalog(auv=catalog)
-    auv_model = catalog.auv
     source = Path(path)
-    if not source.is_file():
-        raise ScenarioError(f"{source}: no such scenario file")
+    cfg, raw = read_scenario(source, overrides)
     try:
-        raw = tomllib.loads(source.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
-    raw = apply_overrides(raw, overrides, source)
-    _check_keys(source, raw, SECTIONS, "")
-    for section in SECTIONS:
-        if section in raw and not isinstance(raw[section], dict):
-            raise _err(source, section, "expected a table")
+        return _scenario(source, cfg, raw, catalog)
+    except ConfigError as exc:
+        raise exc.located(source, ScenarioError) from None
 
-    run = raw.get("run", {})
-    _check_keys(source, run, RUN_KEYS, "run")
-    step = _number(source, run, "step", "run", positive=True)
-    stop_time = _number(source, run, "stop_time", "run", positive=True)
-    if abs(round(stop_time / step) * step - stop_time) > 1e-9 * stop_time:
-        raise _err(source, "run.stop_time", f"{stop_time} s is not a whole number of steps of {step} s")
-    transient = _number(source, run, "transient", "run", default=0.0)
-    name = run.get("name", source.stem)
-    if not isinstance(name, str) or not name:
-        raise _err(source, "run.name", f"expected a non-empty string, got {name!r}")
-    record = run.get("record", list(DEFAULT_RECORD))
-    outputs = auv_model.names("output")
-    if not isinstance(record, list) or not all(isinstance(r, str) for r in record):
-        raise _err(source, "run.record", "expected a list of AUV output names")
+
+def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: Catalog) -> Scenario:
+    run, coord = cfg.run, cfg.coordination
+    step = _positive(run.step, "run.step")
+    try:
+        StepGrid.from_stop_time(_positive(run.stop_time, "run.stop_time"), step)
+    except GridError as exc:
+        raise ConfigError("run.stop_time", f"{run.stop_time} s is not a whole number of steps of {step} s"
+                          f" ({exc})") from None
+    name = run.name if run.name is not None else source.stem
+    if not name:
+        raise ConfigError("run.name", f"expected a non-empty string, got {name!r}")
+    record = list(run.record) if run.record is not None else list(DEFAULT_RECORD)
+    outputs = catalog.auv.names("output")
     for r in record:
         if r not in outputs:
-            near = difflib.get_close_matches(r, outputs, n=3)
-            raise _err(source, "run.record", f"{r!r} is not an output of {auv_model.path.name}"
-                       + (f"; did you mean {', '.join(near)}?" if near else ""))
-
-    coord = raw.get("coordination", {})
-    _check_keys(source, coord, COORDINATION_KEYS, "coordination")
-    law = coord.get("law", "6.9")
-    if law not in LAWS:
-        raise _err(source, "coordination.law", f"expected one of {', '.join(LAWS)}, got {law!r}")
-    k = _number(source, coord, "k", "coordination", positive=True)
-    v_L = _number(source, coord, "v_L", "coordination")
-
-    vehicles_raw = raw.get("vehicles", {})
-    if not vehicles_raw:
-        raise _err(source, "vehicles", "missing: a scenario needs at least one [vehicles.<name>] table")
-    names = list(vehicles_raw)
+            raise ConfigError("run.record", f"{r!r} is not an output of {catalog.auv.path.name}{did_you_mean(r, outputs)}")
+    k = _positive(coord.k, "coordination.k")
+    names = list(cfg.vehicles or {})
+    if not names:
+        raise ConfigError("vehicles", "missing: a scenario needs at least one [vehicles.<name>] table")
     for vname in names:
         if not vname.replace("_", "").replace("-", "").isalnum() or "." in vname:
-            raise _err(source, f"vehicles.{vname}", "vehicle names may use letters, digits, _ and - only")
-
-    network = raw.get("network", {"topology": []})
-    try:
-        plan = plan_from_config(network, names, step)
-    except NetworkConfigError as exc:
-        raise ScenarioError(f"{source}: {exc}") from None
+            raise ConfigError(f"vehicles.{vname}", "vehicle names may use letters, digits, _ and - only")
+    plan = build_plan(cfg.network, names, step)
     for vname in names:
         if len(plan.in_sources(vname)) > MAX_NEIGHBOURS:
-            raise _err(source, "network.topology", f"{vname} has more than {MAX_NEIGHBOURS} neighbours")
-    delay = network.get("delay", 0.0)
-    if isinstance(delay, list) and delay and isinstance(delay[0], list) and len(delay[0]) == 2:
-        delay = delay[0][1]  # piecewise delay: the law assumes the first piece unless told
-    tau = _number(source, coord, "tau", "coordination",
-                  default=float(delay) if isinstance(delay, (int, float)) and not isinstance(delay, bool) else 0.0)
+            raise ConfigError("network.topology", f"{vname} has more than {MAX_NEIGHBOURS} neighbours")
+    tau = coord.tau if coord.tau is not None else _first_delay(cfg.network.delay)
+    vehicles, split = _vehicles(cfg, catalog, source, step)
+    return Scenario(source, name, run.stop_time, step, run.transient, tuple(record),
+                    coord.law, k, coord.v_L, tau, raw.get("network", {"topology": []}), plan, vehicles, raw, split)
 
-    defaults = raw.get("vehicle_defaults", {})
-    if not isinstance(defaults, dict):
-        raise _err(source, "vehicle_defaults", "expected a table of AUV FMU parameters")
+
+def _positive(value: float, path: str) -> float:
+    if not value > 0:
+        raise ConfigError(path, f"expected a positive number, got {value}")
+    return value
+
+
+def _first_delay(delay: Any) -> float:
+    """The delay the law assumes unless told: the constant one, or the first piece."""
+    if delay is None:
+        return 0.0
+    return float(delay[0][1]) if isinstance(delay, tuple) else float(delay)
+
+
+def _vehicles(cfg: ScenarioFile, catalog: Catalog, source: Path,
+              step: float) -> tuple[dict[str, dict[str, Any]], dict[str, SplitVehicle]]:
+    defaults = dict(cfg.vehicle_defaults or {})
+    v_L, auv_model = cfg.coordination.v_L, catalog.auv
     vehicles: dict[str, dict[str, Any]] = {}
     split: dict[str, SplitVehicle] = {}
-    for n in names:
-        table = vehicles_raw[n]
-        if not isinstance(table, dict):
-            raise _err(source, f"vehicles.{n}", "expected a table of AUV FMU parameters")
-        if "vehicle" in table:
+    for n, table in (cfg.vehicles or {}).items():
+        own = table.parameters
+        if table.vehicle is not None:
             model = catalog.path_follower
             if model is None:
-                raise _err(source, f"vehicles.{n}.vehicle", "split vehicles need the CpfPathFollower FMU")
-            own = {k: v for k, v in table.items() if k not in SPLIT_KEYS}
-            split[n] = _split_vehicle(source, n, table, catalog, defaults)
+                raise ConfigError(f"vehicles.{n}.vehicle", "split vehicles need the CpfPathFollower FMU")
+            split[n] = _split_vehicle(source, n, table, catalog, defaults, step)
             # Defaults that only the composite AUV knows (its initial attitude, ...) stay there.
             applicable = {k: v for k, v in defaults.items() if k in model.variables}
-            _check_params(source, f"vehicles.{n}", own, model)
+            check_params(f"vehicles.{n}", own, model, step)
             init = {k: v for k, v in split[n].parameters.items() if k in ("init_x", "init_y", "init_z")}
             vehicles[n] = {"v_L": v_L, **applicable, **init, **own}
         else:
-            _check_params(source, f"vehicles.{n}", table, auv_model)
-            vehicles[n] = {"v_L": v_L, **defaults, **table}
+            if table.vehicle_parameters is not None or table.mapping is not None:
+                key = "vehicle_parameters" if table.vehicle_parameters is not None else "mapping"
+                raise ConfigError(f"vehicles.{n}.{key}", "only for a vehicle with its own FMU (`vehicle = ...`)")
+            check_params(f"vehicles.{n}", own, auv_model, step)
+            vehicles[n] = {"v_L": v_L, **defaults, **own}
     # Defaults reach every vehicle: each must be a parameter of an FMU the fleet uses.
-    if split and len(split) == len(names):
+    if split and len(split) == len(vehicles):
         known = [m for m in (catalog.path_follower, catalog.vehicle) if m is not None]
     else:
         known = [auv_model]
     for key in defaults:
         if not any(key in m.variables and m.variables[key].causality == "parameter" for m in known):
-            _check_params(source, "vehicle_defaults", {key: defaults[key]}, known[0])
-    if len(split) < len(names):
-        _check_params(source, "vehicle_defaults", defaults, auv_model)
-    return Scenario(source, name, stop_time, step, transient, tuple(record), law, k, v_L, tau,
-                    network, plan, vehicles, raw, split)
+            check_params("vehicle_defaults", {key: defaults[key]}, known[0], step)
+    if len(split) < len(vehicles):
+        check_params("vehicle_defaults", defaults, auv_model, step)
+    else:
+        for m in known:
+            check_params("vehicle_defaults", {k: v for k, v in defaults.items() if k in m.variables
+                                              and m.variables[k].causality == "parameter"}, m, step)
+    return vehicles, split
 
 
-SPLIT_KEYS = ("vehicle", "vehicle_parameters", "mapping")
-
-
-def _check_params(source: Path, where: str, table: Mapping, model: ModelInfo) -> None:
-    params = {n: v for n, v in model.variables.items() if v.causality == "parameter"}
-    for key, value in table.items():
-        if key not in params:
-            near = difflib.get_close_matches(key, params, n=3)
-            raise _err(source, f"{where}.{key}", f"not a parameter of {model.path.name}"
-                       + (f"; did you mean {', '.join(near)}?" if near else ""))
-        expected = params[key].type
-        ok = {"Real": isinstance(value, (int, float)) and not isinstance(value, bool),
-              "Integer": isinstance(value, int) and not isinstance(value, bool),
-              "Boolean": isinstance(value, bool)}.get(expected, True)
-        if not ok:
-            raise _err(source, f"{where}.{key}", f"expected {expected}, got {type(value).__name__} {value!r}")
-
-
-def _split_vehicle(source: Path, name: str, table: Mapping, catalog: "Catalog", defaults: Mapping) -> "SplitVehicle":
-    from .mapping import CONTRACT_INPUTS, MappingError, parse_mapping
-    where = f"vehicles.{name}"
-    fmu = table["vehicle"]
-    if not isinstance(fmu, str):
-        raise _err(source, f"{where}.vehicle", 'expected "CpfVehicle" or the path of a vehicle FMU')
-    params = table.get("vehicle_parameters", {})
-    if not isinstance(params, dict):
-        raise _err(source, f"{where}.vehicle_parameters", "expected a table of the vehicle FMU's parameters")
+def _split_vehicle(source: Path, name: str, table: Vehicle, catalog: Catalog, defaults: Mapping,
+                   step: float) -> SplitVehicle:
+    where, fmu = f"vehicles.{name}", table.vehicle
+    params = dict(table.vehicle_parameters or {})
     if fmu == "CpfVehicle":
         model = catalog.vehicle
-        if "mapping" in table:
-            raise _err(source, f"{where}.mapping", "CpfVehicle satisfies the contract as it is: no mapping")
+        if table.mapping is not None:
+            raise ConfigError(f"{where}.mapping", "CpfVehicle satisfies the contract as it is: no mapping")
         # Our own dynamics take the vehicle's composite-AUV parameters from the defaults too.
         params = {**{k: v for k, v in defaults.items() if k in model.variables
                      and model.variables[k].causality == "parameter"}, **params}
@@ -264,29 +186,25 @@ def _split_vehicle(source: Path, name: str, table: Mapping, catalog: "Catalog", 
         try:
             model = catalog.load(path)
         except (OSError, ValueError) as exc:
-            raise _err(source, f"{where}.vehicle", str(exc)) from None
+            raise ConfigError(f"{where}.vehicle", str(exc)) from None
     from .fmu import INTEGRATOR_KEYS
     integrator = {k for k in INTEGRATOR_KEYS if k in params and k not in model.variables}
     if integrator and model.kind != "me":
-        raise _err(source, f"{where}.vehicle_parameters.{sorted(integrator)[0]}",
-                   f"integrator settings apply to model-exchange FMUs; {model.path.name} is {model.kind}")
-    _check_params(source, f"{where}.vehicle_parameters", {k: v for k, v in params.items() if k not in integrator},
-                  model)
-    try:
-        mapping = parse_mapping(table.get("mapping", {}), f"{where}.mapping")
-    except MappingError as exc:
-        raise ScenarioError(f"{source}: {exc}") from None
+        raise ConfigError(f"{where}.vehicle_parameters.{sorted(integrator)[0]}",
+                          f"integrator settings apply to model-exchange FMUs; {model.path.name} is {model.kind}")
+    check_params(f"{where}.vehicle_parameters", {k: v for k, v in params.items() if k not in integrator}, model, step)
+    mapping = mapping_from_table(table.mapping or MappingTable(), f"{where}.mapping")
     for contract, m in mapping.items():
         var = model.variables.get(m.variable)
         expected = "input" if contract in CONTRACT_INPUTS else "output"
         if var is None:
-            near = difflib.get_close_matches(m.variable, model.variables, n=3)
-            raise _err(source, f"{where}.mapping.{contract}", f"{m.variable!r} is not a variable of {model.path.name}"
-                       + (f"; nearest: {', '.join(near)}" if near else ""))
+            near = nearest(m.variable, model.variables)
+            raise ConfigError(f"{where}.mapping.{contract}", f"{m.variable!r} is not a variable of {model.path.name}"
+                              + (f"; nearest: {', '.join(near)}" if near else ""))
         if var.causality != expected:
-            raise _err(source, f"{where}.mapping.{contract}",
-                       f"{m.variable!r} is an {var.causality} of {model.path.name}; the contract's {contract} "
-                       f"needs an {expected}")
+            raise ConfigError(f"{where}.mapping.{contract}",
+                              f"{m.variable!r} is an {var.causality} of {model.path.name}; the contract's {contract} "
+                              f"needs an {expected}")
     return SplitVehicle(model.path, params, mapping)
 
 
@@ -339,7 +257,6 @@ def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_
                instances: list, connections: list, record: list) -> None:
     """Path follower `name` (records under the vehicle's name) + vehicle FMU `name_vehicle`:
     contract outputs -> follower inputs, follower forces -> vehicle inputs, through the mapping."""
-    from .mapping import CONTRACT_INPUTS, CONTRACT_OUTPUTS
     dyn = vehicle_instance(name)
     instances.append(InstanceSpec(name, path_follower_fmu, {"v_r": scn.v_L, **start}, feedthrough=True,
                                   feedthrough_outputs=frozenset(CONTRACT_INPUTS)))

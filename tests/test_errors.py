@@ -23,7 +23,7 @@ def _scenario(tmp_path: Path, text: str) -> Path:
 
 @pytest.mark.parametrize("edit, key, words", [
     (lambda s: s.replace("step = 0.1", "stepp = 0.1"), "run.stepp", "did you mean step"),
-    (lambda s: s.replace("k = 0.1 ", 'k = "fast" '), "coordination.k", "expected a number"),
+    (lambda s: s.replace("k = 0.1 ", 'k = "fast" '), "coordination.k", "expected a finite number, got 'fast'"),
     (lambda s: s.replace('law = "6.9"', 'law = "6.2"'), "coordination.law", "expected one of"),
     (lambda s: s.replace("fraction_down = 0.75", "fraction_down = 1.5"), "network.outage.fraction_down", "[0, 1]"),
     (lambda s: s.replace("delay = 5.0 ", "delay = -1.0 "), "network.delay", "expected a delay >= 0 s"),

@@ -198,15 +198,15 @@ def links_cfg(*entries: dict[str, Any]) -> dict[str, Any]:
 
 
 BAD_CONFIGS = [
-    (paper_cfg(dealy=5.0), r"^network\.dealy: unknown key; did you mean delay\? \(allowed: delay, jitter, outage, "
+    (paper_cfg(dealy=5.0), r"^network: unknown key\(s\) network\.dealy; did you mean delay\? \(allowed: delay, jitter, outage, "
      r"down, loss, topology, seed, gate, freshness, switching, send, links\)$"),
     (paper_cfg(outage={"period": 10.0, "fraction_down": 0.5, "phaze": 0}),
-     r"^network\.outage\.phaze: unknown key; did you mean phase\? \(allowed: period, fraction_down, phase\)$"),
+     r"^network\.outage: unknown key\(s\) network\.outage\.phaze; did you mean phase\? \(allowed: period, fraction_down, phase\)$"),
     (links_cfg({"between": ["auv1", "auv2"], "dely": 1.0}),
-     r"^network\.links\[0\]\.dely: unknown key; did you mean delay\? \(allowed: delay, jitter, outage, "
+     r"^network\.links\[0\]: unknown key\(s\) network\.links\[0\]\.dely; did you mean delay\? \(allowed: delay, jitter, outage, "
      r"down, loss, between, from, to\)$"),
     (links_cfg({"between": ["auv1", "auv2"], "outage": {"period": 10.0, "fraction_down": 0.5, "x": 1}}),
-     r"^network\.links\[0\]\.outage\.x: unknown key \(allowed: period, fraction_down, phase\)$"),
+     r"^network\.links\[0\]\.outage: unknown key\(s\) network\.links\[0\]\.outage\.x \(allowed: period, fraction_down, phase\)$"),
     (paper_cfg(outage={"period": 10.0, "fraction_down": 1.5}),
      r"^network\.outage\.fraction_down: expected a number in \[0, 1\], got 1\.5$"),
     (paper_cfg(outage={"period": 10.0, "fraction_down": -0.1}), r"^network\.outage\.fraction_down: expected a number in \[0, 1\]"),
@@ -774,7 +774,7 @@ NEW_BAD_CONFIGS = [
     (paper_cfg(switching={"graphs": [[]], "durations": [1.0], "repeat": "yes"}),
      r"^network\.switching\.repeat: expected true or false"),
     (paper_cfg(switching={"graphs": [[]], "durations": [1.0], "cycle": True}),
-     r"^network\.switching\.cycle: unknown key \(allowed: graphs, durations, repeat\)$"),
+     r"^network\.switching: unknown key\(s\) network\.switching\.cycle \(allowed: graphs, durations, repeat\)$"),
     (paper_cfg(switching={"durations": [1.0]}), r"^network\.switching\.graphs: required key is missing"),
     # loss
     (paper_cfg(loss={"model": "bernoulli", "p": 1.2}),
@@ -782,7 +782,7 @@ NEW_BAD_CONFIGS = [
     (paper_cfg(loss={"model": "bernoulli", "p": -0.1}), r"^network\.loss\.p: expected a probability in \[0, 1\]"),
     (paper_cfg(loss={"model": "bernoulli"}), r"^network\.loss\.p: required key is missing"),
     (paper_cfg(loss={"model": "bernoulli", "p": 0.1, "q": 0.2}),
-     r"^network\.loss\.q: unknown key \(allowed: model, p\)$"),
+     r"^network\.loss: unknown key\(s\) network\.loss\.q \(allowed: model, p\)$"),
     (paper_cfg(loss={"model": "gilbert", "p": 0.1}),
      r"^network\.loss\.model: expected one of bernoulli, gilbert-elliott, got 'gilbert'$"),
     (paper_cfg(loss={"p": 0.1}), r"^network\.loss\.model: required key is missing"),
@@ -792,7 +792,7 @@ NEW_BAD_CONFIGS = [
     (paper_cfg(loss={**GE, "loss_good": 2}), r"^network\.loss\.loss_good: expected a probability"),
     (paper_cfg(loss={**GE, "loss_bad": -1}), r"^network\.loss\.loss_bad: expected a probability"),
     (paper_cfg(loss={**GE, "p": 0.1}),
-     r"^network\.loss\.p: unknown key \(allowed: model, p_good_to_bad, p_bad_to_good, loss_good, loss_bad\)$"),
+     r"^network\.loss: unknown key\(s\) network\.loss\.p \(allowed: model, p_good_to_bad, p_bad_to_good, loss_good, loss_bad\)$"),
     (links_cfg({"from": "auv2", "to": "auv1", "loss": {"model": "bernoulli", "p": 3}}),
      r"^network\.links\[0\]\.loss\.p: expected a probability"),
     (paper_cfg(loss="some"), r'^network\.loss: expected a table or "none"'),
@@ -801,7 +801,7 @@ NEW_BAD_CONFIGS = [
     (paper_cfg(jitter={"max": 0.15}), r"^network\.jitter\.max: jitter 0\.15 s must be a multiple"),
     (paper_cfg(jitter={"max": 1.0, "reorder": 1}), r"^network\.jitter\.reorder: expected true or false, got 1$"),
     (paper_cfg(jitter={"max": 1.0, "order": True}),
-     r"^network\.jitter\.order: unknown key; did you mean reorder\? \(allowed: max, reorder\)$"),
+     r"^network\.jitter: unknown key\(s\) network\.jitter\.order; did you mean reorder\? \(allowed: max, reorder\)$"),
     (paper_cfg(jitter={"reorder": True}), r"^network\.jitter\.max: required key is missing"),
     (links_cfg({"between": ["auv1", "auv2"], "jitter": {"max": -1.0}}), r"^network\.links\[0\]\.jitter\.max: expected a jitter >= 0"),
     (paper_cfg(delay=[[0.0, 5.0], [300.0, -2.0]]), r"^network\.delay\[1\]\[1\]: expected a delay >= 0 s, got -2\.0$"),
@@ -823,7 +823,7 @@ NEW_BAD_CONFIGS = [
     (paper_cfg(send={"period": 1.0, "periods": {"auv2": 0.5}, "offset": 0.7}),
      r"^network\.send\.offset: offset of 'auv2' \(7 steps\) must be smaller .*network\.send\.periods\.auv2\)$"),
     (paper_cfg(send={"offset": -0.1}), r"^network\.send\.offset: expected an offset >= 0 s"),
-    (paper_cfg(send={"rate": 1.0}), r"^network\.send\.rate: unknown key \(allowed: period, periods, offset, offsets\)$"),
+    (paper_cfg(send={"rate": 1.0}), r"^network\.send: unknown key\(s\) network\.send\.rate \(allowed: period, periods, offset, offsets\)$"),
     (paper_cfg(send={"periods": [1.0]}), r"^network\.send\.periods: expected a table"),
     # freshness and seed
     (paper_cfg(freshness=0.0), r"^network\.freshness: expected a freshness window > 0 s, got 0\.0$"),

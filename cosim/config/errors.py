@@ -57,8 +57,15 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
     return f"; did you mean {', '.join(near)}?" if near else ""
 
 
-def unknown_key(key: str, allowed: Sequence[str]) -> str:
-    return f"unknown key{did_you_mean(key, allowed)} (allowed: {', '.join(allowed)})"
+def unknown_keys(keys: Sequence[str], allowed: Sequence[str], table: str = "") -> str:
+    """What to say about the unknown ``keys`` of the table at path ``table``."""
+    full = ", ".join(join_path(table, k) for k in keys)
+    return f"unknown key(s) {full}{did_you_mean(keys[0], allowed)} (allowed: {', '.join(allowed)})"
+
+
+def unknown_keys_error(keys: Sequence[str], allowed: Sequence[str]) -> PydanticCustomError:
+    """Raised by a table's validator; the formatter adds the table's key path."""
+    return PydanticCustomError("cpf_unknown", "unknown key(s)", {"keys": list(keys), "allowed": list(allowed)})
 
 
 def fail(what: str, key: str | int | None = None) -> PydanticCustomError:
@@ -88,11 +95,13 @@ _TYPE_WORDS = {
 }
 
 
-def describe(err: Any) -> tuple[str, str]:
-    """(key path, what was wrong) of one pydantic error."""
-    loc, kind, ctx, got = err["loc"], err["type"], err.get("ctx") or {}, err.get("input")
+def describe(err: Any, prefix: str = "") -> tuple[str, str]:
+    """(key path, what was wrong) of one pydantic error; ``prefix``: the path of the validated table."""
+    loc, kind, ctx, got = (prefix, *err["loc"]), err["type"], err.get("ctx") or {}, err.get("input")
     if kind == "cpf":
         return join_path(*loc, ctx.get("key")), ctx["what"]
+    if kind == "cpf_unknown":
+        return join_path(*loc), unknown_keys(ctx["keys"], ctx["allowed"], join_path(*loc))
     if kind == "cpf_choice":  # a table whose `key` picks its kind (loss.model)
         key = ctx["key"]
         if not isinstance(got, dict) or key not in got:
@@ -114,8 +123,8 @@ def describe(err: Any) -> tuple[str, str]:
 def from_validation(exc: ValidationError, prefix: str = "", cls: type[ConfigError] = ConfigError,
                     source: Path | str | None = None) -> ConfigError:
     """The first error of a pydantic validation, as one of ours (the file stops at one error)."""
-    path, what = describe(exc.errors(include_url=False)[0])
-    return cls(join_path(prefix, path) if prefix else path, what, source)
+    path, what = describe(exc.errors(include_url=False)[0], prefix)
+    return cls(path, what, source)
 
 
 def read_toml(path: Path | str, what: str, cls: type[ConfigError] = ConfigError) -> dict[str, Any]:

@@ -12,7 +12,7 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 from pydantic import (BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag,
                       model_validator)
 
-from .errors import TAG, fail, unknown_key
+from .errors import TAG, fail, unknown_keys_error
 
 # A finite number (s, 1/s, ...): nan and inf are rejected, a TOML int is accepted.
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -32,9 +32,9 @@ class Table(BaseModel):
     def _known_keys(cls, data: Any) -> Any:
         if isinstance(data, dict) and not cls.open_keys:
             allowed = [f.alias or name for name, f in cls.model_fields.items()]
-            for key in data:
-                if key not in allowed:
-                    raise fail(unknown_key(str(key), allowed), key=str(key))
+            unknown = [str(k) for k in data if k not in allowed]
+            if unknown:
+                raise unknown_keys_error(unknown, allowed)
         return data
 
 

@@ -81,36 +81,9 @@ def placement_round_robin(vehicles: Sequence[str], n_nodes: int) -> dict[str, li
 
 
 def load_deployment(path: Path, vehicles: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:
-    """A deployment file: `[nodes]` mapping each node name to what it hosts, vehicle names and
-    FMU instance names (`vehicles`: each vehicle's instances).  Checked, returned as written."""
-    import tomllib
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such deployment file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    unknown = sorted(set(raw) - {"nodes"})
-    if unknown or not isinstance(raw.get("nodes"), dict) or not raw["nodes"]:
-        raise ValueError(f"{path}: expected one table [nodes] of node = [vehicles or FMU instances]"
-                         + (f"; unknown key(s) {', '.join(unknown)}" if unknown else ""))
-    instances = {i: v for v, hosted in vehicles.items() for i in hosted}
-    placed: dict[str, str] = {}
-    for node, hosted in raw["nodes"].items():
-        if not isinstance(hosted, list) or not all(isinstance(v, str) for v in hosted):
-            raise ValueError(f"{path}: nodes.{node}: expected a list of vehicle or FMU instance names")
-        for v in hosted:
-            if v not in vehicles and v not in instances:
-                raise ValueError(f"{path}: nodes.{node}: unknown vehicle or FMU instance {v!r} (vehicles: "
-                                 f"{', '.join(vehicles)}; instances: {', '.join(instances)})")
-            if v in placed:
-                raise ValueError(f"{path}: nodes.{node}: {v!r} is already on node {placed[v]!r}")
-            placed[v] = node
-    missing = [v for v, hosted in vehicles.items() if v not in placed and not all(i in placed for i in hosted)]
-    if missing:
-        raise ValueError(f"{path}: vehicle(s) {', '.join(missing)} are on no node")
-    return {node: list(hosted) for node, hosted in raw["nodes"].items() if hosted}
+    """A deployment file, checked against the run's vehicles (cosim/config/deployment.py)."""
+    from cosim.config.deployment import load_deployment as load
+    return load(path, vehicles)
 
 
 def place_instances(entries: Mapping[str, Sequence[str]], vehicles: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:

@@ -29,23 +29,8 @@ from .pf_controller import pf_control
 from .vehicle import N_STATE, euler_to_quat, quat_to_rot, rot_to_euler, vehicle_rhs
 
 # The contract's variables, in order (name, doc [unit]); docs/vehicle-contract.md.
-CONTRACT_INPUTS = (
-    ("force_x", "surge force along body x (the paper's u1) [N]"),
-    ("torque_x", "moment about body x, roll (u2) [N m]"),
-    ("torque_y", "moment about body y, pitch [N m]"),
-    ("torque_z", "moment about body z, yaw [N m]"),
-)
-CONTRACT_OUTPUTS = (
-    ("x", "north position of the centre of mass (NED) [m]"),
-    ("y", "east position (NED) [m]"), ("z", "down position (NED) [m]"),
-    ("roll", "roll angle, ZYX Euler angles body -> NED [rad]"),
-    ("pitch", "pitch angle (ZYX) [rad]"), ("yaw", "yaw angle (ZYX) [rad]"),
-    ("u", "surge velocity, relative to {I} in {B} [m/s]"), ("v", "sway velocity [m/s]"),
-    ("w", "heave velocity [m/s]"), ("p", "roll rate, relative to {I} in {B} [rad/s]"),
-    ("q", "pitch rate [rad/s]"), ("r", "yaw rate [rad/s]"),
-)
-CONTRACT_INPUT_NAMES = tuple(n for n, _ in CONTRACT_INPUTS)
-CONTRACT_OUTPUT_NAMES = tuple(n for n, _ in CONTRACT_OUTPUTS)
+from fmus.contract import (CONTRACT_INPUT_NAMES, CONTRACT_INPUTS, CONTRACT_OUTPUT_NAMES,  # noqa: E402,F401
+                           CONTRACT_OUTPUTS)
 
 # Initial state of the vehicle: the composite AUV's names and defaults, less its target's.
 VEHICLE_INITIAL_PARAMS = tuple(p for p in INITIAL_PARAMS if p[0] not in ("init_gamma", "init_eta"))

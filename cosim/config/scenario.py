@@ -1,0 +1,96 @@
+"""The scenario file (TOML) as pydantic models: [run], [coordination], [network],
+[vehicle_defaults], [vehicles.<name>]. Keys: docs/scenarios.md; JSON Schema: `cpf schema`.
+
+The FMU parameter tables ([vehicle_defaults], the other keys of a vehicle, vehicle_parameters)
+have the FMU's own names: cosim/config/params.py checks them against its model description.
+"""
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+from pydantic import ConfigDict, Field, ValidationError
+
+from fmus.contract import COORDINATION_LAWS
+
+from .errors import ScenarioError, from_validation, read_toml
+from .mapping import MappingTable
+from .network import Network
+from .types import Finite, Table, Text, shaped_list, shaped_table
+
+ParamTable = shaped_table(Any, "a table of FMU parameters")
+
+
+class Run(Table):
+    name: Text | None = Field(None, description="run name (default: the file's stem)")
+    stop_time: Finite = Field(description="s simulated, a whole number of steps")
+    step: Finite = Field(description="s, the communication step h")
+    transient: Finite = Field(0.0, description="s after which the summary takes the PF error bound")
+    record: shaped_list(Text, "a list of AUV output names") | None = None  # type: ignore[valid-type]
+
+
+class Coordination(Table):
+    law: Literal[tuple(COORDINATION_LAWS)] = Field("6.9", description="coordination law (eq. of the paper)")  # type: ignore[valid-type]
+    k: Finite = Field(description="1/s, coordination gain")
+    v_L: Finite = Field(description="1/s, nominal formation speed")
+    tau: Finite | None = Field(None, description="s, the delay the law assumes (default: network.delay)")
+
+
+class Vehicle(Table):
+    """One vehicle: parameters of its FMU (CpfAuv, or CpfPathFollower with `vehicle`)."""
+    model_config = ConfigDict(extra="allow", frozen=True, populate_by_name=True)
+    open_keys: ClassVar[bool] = True
+    __pydantic_extra__: dict[str, Any] = Field(init=False)  # the FMU's parameters
+
+    vehicle: Text | None = Field(None, description='"CpfVehicle", "example:CVehicleCS" or a vehicle FMU path')
+    vehicle_parameters: ParamTable = None  # type: ignore[valid-type]
+    mapping: MappingTable | None = None  # type: ignore[valid-type]
+
+    @property
+    def parameters(self) -> dict[str, Any]:
+        """The keys that are FMU parameters (everything but vehicle, vehicle_parameters, mapping)."""
+        return dict(self.model_extra or {})
+
+
+class ScenarioFile(Table):
+    run: Run
+    coordination: Coordination
+    network: Network = Network(topology=())
+    vehicle_defaults: ParamTable = None  # type: ignore[valid-type]
+    vehicles: shaped_table(Vehicle, "a table of [vehicles.<name>] tables") = None  # type: ignore[valid-type]
+
+
+SECTIONS = tuple(ScenarioFile.model_fields)
+SPLIT_KEYS = tuple(n for n in Vehicle.model_fields)
+
+
+def apply_overrides(raw: dict, overrides: Sequence[str], source: Path) -> dict:
+    """--set a.b.c=value: the value is read as TOML (3, 0.5, true, "text", [1, 2])."""
+    for item in overrides:
+        if "=" not in item:
+            raise ScenarioError("", f"--set {item!r}: expected key=value, e.g. network.delay=2.0")
+        path, text = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # bare words are strings
+        node = raw
+        parts = path.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ScenarioError("", f"--set {item!r}: {part} is not a table in {source}")
+        node[parts[-1]] = value
+    return raw
+
+
+def read_scenario(path: Path | str, overrides: Sequence[str] = ()) -> tuple[ScenarioFile, dict]:
+    """The validated scenario file (and the raw dict after --set); ScenarioError names file and key."""
+    source = Path(path)
+    raw = apply_overrides(read_toml(source, "scenario", ScenarioError), overrides, source)
+    try:
+        return ScenarioFile.model_validate(raw), raw
+    except ValidationError as exc:
+        raise from_validation(exc, "", ScenarioError, source) from None
