@@ -9,38 +9,47 @@ missing ones) through an optional mapping contract name -> FMU variable, then lo
 instantiates it and takes a few steps with zero inputs (co-simulation: doStep; model exchange:
 the master's RK4, cosim/fmu.py), checking that the outputs stay finite.
 
-Mapping file (TOML), as given to `--map FILE`:
+Mapping file (TOML), as given to `--map FILE`: the same table a scenario gives as
+`[vehicles.X.mapping]` (cosim/config/mapping.py), named `[mapping]` (`[map]` is read too):
 
-    [map]
+    [mapping]
     force_x = "thrust"                      # contract name = FMU variable
     yaw = { var = "psi_deg", unit = "deg" } # conversions (scale, offset, unit ...) are applied
     frame = "ENU-FLU"                       # by cosim/mapping.py; only `var` is used here
     [start]                                 # optional: start values for the check's instance
     m = 18.0
+
+Or check exactly what a scenario flies: `cpf check-fmu --scenario S --vehicle NAME` takes the
+vehicle's FMU, its mapping and its vehicle_parameters from the scenario (scenario_vehicle).
 """
 from __future__ import annotations
 
 import math
 import shutil
 import tempfile
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping, Sequence
+
+from pydantic import Field, ValidationError
+
+from fmus.contract import CONTRACT_INPUT_NAMES as CONTRACT_INPUTS
+from fmus.contract import CONTRACT_OUTPUT_NAMES as CONTRACT_OUTPUTS
 
 from .fmu import (FmuDescription, FmuError, FmuInstance, IntegratorOptions, check_binary, choose_kind,
                   kind_label, load_model, nearest_names, read_fmu)
-from .mapping import CONTRACT_INPUTS, CONTRACT_OUTPUTS
+from .config.errors import ConfigError, MappingError, did_you_mean, from_validation, nearest, read_toml
+from .config.mapping import MappingTable, variables
+from .config.scenario import ParamTable, read_scenario
+from .config.types import Table
 
 # role -> contract variable -> causality it must have in the FMU
 ROLES: dict[str, dict[str, str]] = {
     "vehicle": {**{n: "input" for n in CONTRACT_INPUTS}, **{n: "output" for n in CONTRACT_OUTPUTS}},
 }
 _REAL_TYPES = ("Real", "Float64", "Float32")   # FMI 2 / FMI 3 types a contract signal can have
-# Keys of a [map] table that are not contract variables (read by cosim/mapping.py).
-_MAP_OPTIONS = {"frame"}
 # Words that suggest a contract variable in an FMU's variable names (and descriptions: `words`),
-# offered before difflib's nearest names for a missing one.
+# offered before the nearest names for a missing one.
 _HINTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "force_x": (("thrust", "surge", "force", "fx"), ("thrust", "surge force")),
     "torque_x": (("roll", "tau_x", "mx", "torque_k"), ("roll moment", "moment about body x")),
@@ -143,42 +152,78 @@ def _a(word: str | None) -> str:
     return "an" if (word or "")[:1] in "aeiou" else "a"
 
 
+class MapFile(Table):
+    """A `--map` file: the mapping table of a scenario vehicle, and start values for the check."""
+    mapping: MappingTable | None = None  # type: ignore[valid-type]
+    map: MappingTable | None = Field(None, description="older name of [mapping]")  # type: ignore[valid-type]
+    start: ParamTable = None  # type: ignore[valid-type]
+
+
 def load_mapping(path: Path) -> tuple[dict[str, str], dict[str, object]]:
     """Read a --map file: ({contract name: FMU variable}, {start values}).  ValueError naming
-    the file and the key for bad input."""
+    the file and the key for bad input (FileNotFoundError for a missing file)."""
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such mapping file")
+    doc = read_toml(path, "mapping", MappingError)
     try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such mapping file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
-    table = doc.get("map")
-    if not isinstance(table, dict):
-        raise ValueError(f"{path}: expected a [map] table (contract_name = \"fmu_variable\")")
-    mapping: dict[str, str] = {}
-    for key, entry in table.items():
-        if key in _MAP_OPTIONS:
-            continue
-        var = entry.get("var") if isinstance(entry, dict) else entry
-        if not isinstance(var, str) or not var:
-            raise ValueError(f"{path}: map.{key}: expected a variable name or "
-                             "{ var = \"...\", scale = ..., offset = ... }")
-        mapping[key] = var
-    start = doc.get("start", {})
-    if not isinstance(start, dict):
-        raise ValueError(f"{path}: start: expected a table of start values")
-    return mapping, dict(start)
+        cfg = MapFile.model_validate(doc)
+    except ValidationError as exc:
+        raise from_validation(exc, "", MappingError, path) from None
+    if (cfg.mapping is None) == (cfg.map is None):
+        raise MappingError("", "expected one [mapping] table (contract_name = \"fmu_variable\", the form of a "
+                               "scenario's [vehicles.X.mapping])", path)
+    return variables(cfg.mapping or cfg.map), dict(cfg.start or {})
+
+
+@dataclass(frozen=True)
+class ScenarioVehicle:
+    """What a scenario flies as one vehicle's dynamics: FMU, mapping, start values."""
+    fmu: str                                # as written: a path (relative to the scenario), "CpfVehicle", "example:..."
+    path: Path | None                       # a file path, or None for our FMUs and the examples
+    mapping: Mapping[str, str]              # contract name -> FMU variable
+    start: Mapping[str, Any]                # vehicle_parameters, less the master's integrator settings
+
+
+def scenario_vehicle(scenario: Path, vehicle: str, overrides: Sequence[str] = ()) -> ScenarioVehicle:
+    """The vehicle FMU, mapping and parameters that ``scenario`` flies as ``vehicle``."""
+    from .fmu import INTEGRATOR_KEYS
+    cfg, _ = read_scenario(scenario, overrides)
+    vehicles = dict(cfg.vehicles or {})
+    if vehicle not in vehicles:
+        raise ConfigError("vehicles", f"no vehicle {vehicle!r}{did_you_mean(vehicle, vehicles)} "
+                                      f"(vehicles: {', '.join(vehicles)})", scenario)
+    table = vehicles[vehicle]
+    if table.vehicle is None:
+        raise ConfigError(f"vehicles.{vehicle}", "this vehicle is our composite AUV (CpfAuv), not a vehicle "
+                                                 "FMU: give it `vehicle = ...` to fly a vehicle FMU", scenario)
+    fmu = table.vehicle
+    ours = fmu == "CpfVehicle" or fmu.startswith("example:")
+    path = None if ours else (Path(fmu) if Path(fmu).is_absolute() else Path(scenario).parent / fmu)
+    start = {k: v for k, v in (table.vehicle_parameters or {}).items() if k not in INTEGRATOR_KEYS}
+    return ScenarioVehicle(fmu, path, variables(table.mapping) if table.mapping else {}, start)
+
+
+def vehicle_fmu_path(sv: ScenarioVehicle, build_dir: Path) -> Path:
+    """The FMU file of a scenario vehicle (ours and the examples are built into ``build_dir``)."""
+    if sv.path is not None:
+        return sv.path
+    if sv.fmu == "CpfVehicle":
+        from fmus.build import build_all
+        return Path(build_all(build_dir)["CpfVehicle"])
+    from fmus.external.build_c import build_c_vehicle
+    kinds = {"CVehicleCS": "cs", "CVehicleME": "me"}
+    name = sv.fmu[len("example:"):]
+    if name not in kinds:
+        raise ValueError(f"{sv.fmu}: unknown example FMU (have {', '.join('example:' + k for k in kinds)})")
+    return Path(build_c_vehicle(Path(build_dir) / "external", kinds[name]))
 
 
 def _check_variables(desc: FmuDescription, contract: Mapping[str, str], mapping: Mapping[str, str],
                      errors: list[str]) -> tuple[VariableCheck, ...]:
-    import difflib
     for key in mapping:
         if key not in contract:
-            near = difflib.get_close_matches(key, list(contract), n=3)
-            errors.append(f"mapping: '{key}' is not a contract variable"
-                          + (f"; did you mean {', '.join(near)}?" if near else ""))
+            errors.append(f"mapping: '{key}' is not a contract variable{did_you_mean(key, contract)}")
     targets: dict[str, list[str]] = {}
     checks = []
     for name, expected in contract.items():
@@ -199,14 +244,12 @@ def _check_variables(desc: FmuDescription, contract: Mapping[str, str], mapping:
 
 def _suggest(desc: FmuDescription, contract: str, var_name: str, expected: str, n: int = 4) -> tuple[str, ...]:
     """Names on offer for a missing contract variable: FMU variables of the right causality
-    whose name or description suggests it, then difflib's nearest names."""
-    import difflib
+    whose name or description suggests it, then the nearest names."""
     pool = [v for v in desc.variables.values() if v.causality == expected]
     names, words = _HINTS.get(contract, ((), ()))
     out = [v.name for v in pool if any(h in v.name.lower() for h in names)
            or any(w in v.description.lower() for w in words)]
-    out += [m for m in difflib.get_close_matches(var_name, [v.name for v in pool], n=n, cutoff=0.3)
-            if m not in out]
+    out += [m for m in nearest(var_name, [v.name for v in pool], n=n, cutoff=0.3) if m not in out]
     if not out:
         out = nearest_names(desc, var_name)
     return tuple(out[:n])

@@ -90,12 +90,23 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_check_fmu(args) -> int:
-    from .check import check_fmu, format_report, load_mapping
+    from .check import check_fmu, format_report, load_mapping, scenario_vehicle, vehicle_fmu_path
     mapping, start = {}, {}
     try:
-        if args.map is not None:
+        if (args.scenario is None) != (args.vehicle is None):
+            raise ValueError("--scenario and --vehicle go together (the vehicle of that scenario)")
+        if args.scenario is not None and args.map is not None:
+            raise ValueError("give --map or --scenario/--vehicle, not both")
+        fmu = Path(args.fmu) if args.fmu else None
+        if args.scenario is not None:
+            sv = scenario_vehicle(Path(args.scenario), args.vehicle, tuple(args.set))
+            mapping, start = dict(sv.mapping), dict(sv.start)
+            fmu = fmu or vehicle_fmu_path(sv, Path(args.build_dir))
+        elif args.map is not None:
             mapping, start = load_mapping(args.map)
-        report = check_fmu(Path(args.fmu), role=None if args.role == "none" else args.role,
+        if fmu is None:
+            raise ValueError("give the FMU file, or --scenario S --vehicle NAME")
+        report = check_fmu(fmu, role=None if args.role == "none" else args.role,
                            mapping=mapping, start=start, kind=args.kind,
                            extract_dir=Path(args.build_dir) / "extracted")
     except (FileNotFoundError, ValueError) as exc:
@@ -103,6 +114,12 @@ def _cmd_check_fmu(args) -> int:
         return 2
     print(format_report(report))
     return 0 if report.ok else 1
+
+
+def _cmd_schema(args) -> int:
+    from .config.schema import schema_text
+    print(schema_text(args.file), end="")
+    return 0
 
 
 def _cmd_theory(args) -> int:
@@ -200,11 +217,18 @@ def parser() -> argparse.ArgumentParser:
     n.add_argument("--wait", type=float, default=60.0, help="s to wait for the master before giving up")
     n.set_defaults(fn=_cmd_node)
     c = sub.add_parser("check-fmu", help="check an FMU: FMI kind, platforms, contract variables, a few steps")
-    c.add_argument("fmu")
+    c.add_argument("fmu", nargs="?", help="the FMU file (default with --scenario: the vehicle's FMU)")
     c.add_argument("--role", default="vehicle", choices=["vehicle", "none"])
-    c.add_argument("--map", type=Path, metavar="MAPPING", help='TOML: [map] contract_name = "fmu_variable"')
+    c.add_argument("--map", type=Path, metavar="MAPPING",
+                   help='TOML: [mapping] contract_name = "fmu_variable" (a scenario\'s [vehicles.X.mapping] form)')
+    c.add_argument("--scenario", type=Path, help="check what this scenario flies as --vehicle: its mapping and parameters")
+    c.add_argument("--vehicle", metavar="NAME", help="the vehicle of --scenario")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
     c.add_argument("--kind", choices=["cs", "me"], help="default: co-simulation when the FMU has it")
     c.set_defaults(fn=_cmd_check_fmu)
+    sc = sub.add_parser("schema", help="print the JSON Schema of a configuration file format")
+    sc.add_argument("file", nargs="?", default="scenario", choices=["scenario", "mapping", "deployment"])
+    sc.set_defaults(fn=_cmd_schema)
     t = sub.add_parser("theory", help="what the paper's analysis says about a scenario (alpha, T0, UCM, theorems)")
     t.add_argument("scenario")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

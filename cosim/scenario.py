@@ -20,6 +20,7 @@ from fmus.contract import CONTRACT_OUTPUT_NAMES as CONTRACT_OUTPUTS
 from network.schedule import NetworkPlan
 
 from .config.errors import ConfigError, ScenarioError, did_you_mean, nearest
+from .config.network import Network
 from .config.network_plan import build_plan
 from .config.mapping import MappingTable
 from .config.params import check_params
@@ -106,11 +107,12 @@ def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: 
     for vname in names:
         if not vname.replace("_", "").replace("-", "").isalnum() or "." in vname:
             raise ConfigError(f"vehicles.{vname}", "vehicle names may use letters, digits, _ and - only")
-    plan = build_plan(cfg.network, names, step)
+    network = cfg.network if cfg.network is not None else Network(topology=())
+    plan = build_plan(network, names, step)
     for vname in names:
         if len(plan.in_sources(vname)) > MAX_NEIGHBOURS:
             raise ConfigError("network.topology", f"{vname} has more than {MAX_NEIGHBOURS} neighbours")
-    tau = coord.tau if coord.tau is not None else _first_delay(cfg.network.delay)
+    tau = coord.tau if coord.tau is not None else _first_delay(network.delay)
     vehicles, split = _vehicles(cfg, catalog, source, step)
     return Scenario(source, name, run.stop_time, step, run.transient, tuple(record),
                     coord.law, k, coord.v_L, tau, raw.get("network", {"topology": []}), plan, vehicles, raw, split)

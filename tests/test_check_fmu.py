@@ -86,7 +86,7 @@ def test_c_vehicle_with_a_correct_mapping_passes(c_vehicle, work, kind):
 
 
 def test_mapping_file_with_inline_tables_and_frame(c_vehicle, work, tmp_path):
-    lines = ["[map]", 'frame = "ENU-FLU"']
+    lines = ["[mapping]", 'frame = "ENU-FLU"']
     for contract, var in C_MAPPING.items():
         lines.append(f'{contract} = {{ var = "{var}", unit = "deg" }}' if var.endswith("_deg")
                      else f'{contract} = "{var}"')
@@ -103,11 +103,20 @@ def test_mapping_file_with_inline_tables_and_frame(c_vehicle, work, tmp_path):
 
 def test_mapping_file_errors_name_file_and_key(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[mapping]\nx = "pos_n"\n')
-    with pytest.raises(ValueError, match=r"bad\.toml: expected a \[map\] table"):
+    bad.write_text('[mappin]\nx = "pos_n"\n')
+    with pytest.raises(ValueError, match=r"bad\.toml: unknown key\(s\) mappin; did you mean mapping\?"):
         load_mapping(bad)
-    bad.write_text("[map]\nx = 3\n")
-    with pytest.raises(ValueError, match=r"bad\.toml: map\.x: expected a variable name"):
+    bad.write_text('[start]\nm = 1.0\n')
+    with pytest.raises(ValueError, match=r"bad\.toml: expected one \[mapping\] table"):
+        load_mapping(bad)
+    bad.write_text("[mapping]\nx = 3\n")
+    with pytest.raises(ValueError, match=r"bad\.toml: mapping\.x: expected a variable name"):
+        load_mapping(bad)
+    bad.write_text("[map]\nyaww = \"psi\"\n")   # the older table name, the same checks
+    with pytest.raises(ValueError, match=r"bad\.toml: map: unknown key\(s\) map\.yaww; did you mean yaw\?"):
+        load_mapping(bad)
+    bad.write_text('[mapping]\nyaw = { var = "psi", unit = "grad" }\n')
+    with pytest.raises(ValueError, match=r"bad\.toml: mapping\.yaw\.unit: expected one of rad, deg"):
         load_mapping(bad)
     bad.write_text("[map\n")
     with pytest.raises(ValueError, match=r"bad\.toml: not valid TOML"):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from fmus.external.build_c import build_c_vehicle
 
-MAP = "\n".join(['[map]', 'x = "pos_n"', 'y = "pos_e"', 'z = "pos_u"', 'roll = "phi_deg"', 'pitch = "theta_deg"',
+MAP = "\n".join(['[mapping]', 'x = "pos_n"', 'y = "pos_e"', 'z = "pos_u"', 'roll = "phi_deg"', 'pitch = "theta_deg"',
                  'yaw = "psi_deg"', 'u = "vel_x"', 'v = "vel_y"', 'w = "vel_z"', 'p = "rate_x"', 'q = "rate_y"',
                  'r = "rate_z"', 'force_x = "thrust"', 'torque_x = "tau_roll"', 'torque_y = "tau_pitch"',
                  'torque_z = "tau_yaw"']) + "\n"
@@ -24,3 +24,20 @@ def test_check_fmu_exit_status(cpf, tmp_path):
     broken.write_bytes(b"not a zip")
     bad = cpf("check-fmu", str(broken))
     assert bad.returncode == 1 and "not a valid FMU" in bad.stdout + bad.stderr
+
+
+def test_check_fmu_checks_what_a_scenario_flies(cpf, tmp_path):
+    """--scenario/--vehicle: the scenario's vehicle FMU, with its mapping and parameters."""
+    ok = cpf("check-fmu", "--scenario", "scenarios/mixed-fleet.toml", "--vehicle", "auv3")
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert "CVehicleCS" in ok.stdout and "ok       force_x  -> thrust" in ok.stdout and ok.stdout.endswith("PASS\n")
+    bad = cpf("check-fmu", "--scenario", "scenarios/mixed-fleet.toml", "--vehicle", "auv3",
+              "--set", 'vehicles.auv3.mapping.force_x="vel_x"')
+    assert bad.returncode == 1 and "'vel_x' is an output, the contract needs an input" in bad.stdout
+    fmu = build_c_vehicle(tmp_path / "ext", "me")   # another build, the scenario's mapping
+    other = cpf("check-fmu", str(fmu), "--scenario", "scenarios/mixed-fleet.toml", "--vehicle", "auv3")
+    assert other.returncode == 0 and "model exchange" in other.stdout
+    unknown = cpf("check-fmu", "--scenario", "scenarios/mixed-fleet.toml", "--vehicle", "auv33")
+    assert unknown.returncode == 2 and "mixed-fleet.toml: vehicles: no vehicle 'auv33'; did you mean auv3" in unknown.stderr
+    composite = cpf("check-fmu", "--scenario", "scenarios/mixed-fleet.toml", "--vehicle", "auv1")
+    assert composite.returncode == 2 and "vehicles.auv1" in composite.stderr

@@ -66,13 +66,19 @@ def test_failing_fmu_stops_with_name_time_message_and_keeps_results(cpf, tmp_pat
     assert 0 < summary["steps"] < 12000
 
 
-def test_fmu_exception_at_initialisation_names_instance_and_reason(cpf, tmp_path):
-    """An exception inside the FMU reaches the user with its own message, not 'fatal error'."""
-    run = cpf("run", "scenarios/paper-fig5.toml", "--set", "vehicles.auv2.pf_type=3", out=tmp_path)
-    assert run.returncode == 1
-    assert "FMU instance 'auv2'" in run.stderr
-    assert "pf_type: expected 1 (Type I) or 2 (Type II), got 3" in run.stderr
-    assert run.summary["status"] == "failed" and run.summary["steps"] == 0
+@pytest.mark.parametrize("setting, words", [
+    ("vehicles.auv2.pf_type=3", "vehicles.auv2.pf_type: expected 1 (Type I) or 2 (Type II), got 3"),
+    ("vehicle_defaults.internal_step=0", "vehicle_defaults.internal_step: expected a positive RK4 sub-step"),
+    ("vehicles.auv1.internal_step=0.03", "vehicles.auv1.internal_step: 0.03 s must divide the communication step"),
+    ("vehicles.auv1.init_x=nan", "vehicles.auv1.init_x: expected Real (finite), got float nan"),
+])
+def test_our_fmus_parameter_domains_are_checked_before_the_run(cpf, tmp_path, setting, words):
+    """What our FMUs would reject at initialisation (an FMU error at t = 0 before) is a config
+    error naming the key. An FMU's own error at initialisation still reaches the user with its
+    message: tests/test_mixed_fleet.py, a failing external FMU."""
+    run = cpf("run", "scenarios/paper-fig5.toml", "--set", setting, out=tmp_path)
+    assert run.returncode == 2 and "paper-fig5.toml" in run.stderr and words in run.stderr, run.stderr
+    assert not (tmp_path / "results.csv").exists()
 
 
 def test_ctrl_c_keeps_results(build_dir, tmp_path):

@@ -57,7 +57,7 @@ class Vehicle(Table):
 class ScenarioFile(Table):
     run: Run
     coordination: Coordination
-    network: Network = Network(topology=())
+    network: Network | None = None  # absent: no links
     vehicle_defaults: ParamTable = None  # type: ignore[valid-type]
     vehicles: shaped_table(Vehicle, "a table of [vehicles.<name>] tables") = None  # type: ignore[valid-type]
 
