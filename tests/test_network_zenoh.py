@@ -27,7 +27,8 @@ from network.emulator import (
     connect_all,
     key_rx,
 )
-from network.schedule import NetworkPlan, plan_from_config
+from cosim.config import plan_from_config
+from network.schedule import NetworkPlan
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -288,7 +289,7 @@ def test_process_exits_promptly_after_a_run() -> None:
     script = textwrap.dedent(
         """
         from network.emulator import InProcessNetwork
-        from network.schedule import plan_from_config
+        from cosim.config import plan_from_config
         plan = plan_from_config({"topology": [["a", "b"]], "delay": 0.2}, ["a", "b"], 0.1)
         with InProcessNetwork("exit", plan, lambda r: None, timeout=5.0) as net:
             for k in range(50):

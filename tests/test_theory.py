@@ -18,7 +18,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from network.schedule import AlwaysUp, Link, NetworkPlan, PeriodicOutage, plan_from_config
+from cosim.config import plan_from_config
+from network.schedule import AlwaysUp, Link, NetworkPlan, PeriodicOutage
 from network.theory import (
     PFConstants,
     algebraic_connectivity,
