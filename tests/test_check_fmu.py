@@ -104,7 +104,7 @@ def test_mapping_file_with_inline_tables_and_frame(c_vehicle, work, tmp_path):
 def test_mapping_file_errors_name_file_and_key(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[mappin]\nx = "pos_n"\n')
-    with pytest.raises(ValueError, match=r"bad\.toml: unknown key\(s\) mappin; did you mean mapping\?"):
+    with pytest.raises(ValueError, match=r"bad\.toml: unknown key\(s\) mappin; did you mean mapping"):
         load_mapping(bad)
     bad.write_text('[start]\nm = 1.0\n')
     with pytest.raises(ValueError, match=r"bad\.toml: expected one \[mapping\] table"):

@@ -69,7 +69,7 @@ def test_failing_fmu_stops_with_name_time_message_and_keeps_results(cpf, tmp_pat
 @pytest.mark.parametrize("setting, words", [
     ("vehicles.auv2.pf_type=3", "vehicles.auv2.pf_type: expected 1 (Type I) or 2 (Type II), got 3"),
     ("vehicle_defaults.internal_step=0", "vehicle_defaults.internal_step: expected a positive RK4 sub-step"),
-    ("vehicles.auv1.internal_step=0.03", "vehicles.auv1.internal_step: 0.03 s must divide the communication step"),
+    ("vehicles.auv1.internal_step=-0.01", "vehicles.auv1.internal_step: expected a positive RK4 sub-step in s, got -0.01"),
     ("vehicles.auv1.init_x=nan", "vehicles.auv1.init_x: expected Real (finite), got float nan"),
 ])
 def test_our_fmus_parameter_domains_are_checked_before_the_run(cpf, tmp_path, setting, words):

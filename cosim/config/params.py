@@ -8,8 +8,6 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from cosim.engine.grid import GridError, whole_steps
-
 from .errors import ConfigError, did_you_mean
 
 OUR_FMUS = ("CpfAuv", "CpfPathFollower", "CpfVehicle")
@@ -35,14 +33,9 @@ def _pf_type(value: Any, step: float | None) -> str | None:
 
 
 def _internal_step(value: Any, step: float | None) -> str | None:
-    if not value > 0:
-        return f"expected a positive RK4 sub-step in s, got {value!r}"
-    if step is not None:
-        try:
-            whole_steps(step, value, "internal_step")
-        except GridError:
-            return f"{value!r} s must divide the communication step h = {step!r} s into whole sub-steps"
-    return None
+    # The largest RK4 sub-step: the FMU takes ceil(h / internal_step) equal sub-steps of h
+    # (fmus/physics/closed_loop.py: sub_steps), so it need not divide h; it must be > 0.
+    return None if value > 0 else f"expected a positive RK4 sub-step in s, got {value!r}"
 
 
 # Domains of our own FMUs' parameters beyond their declared type.
