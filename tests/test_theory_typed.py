@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 from fmus.laws import LAWS, delayed_speed
-from network.schedule import AlwaysUp, Link, NetworkPlan, PeriodicOutage, plan_from_config
+from cosim.config import plan_from_config
+from network.schedule import AlwaysUp, Link, NetworkPlan, PeriodicOutage
 from theory import Condition, Rate, TheoremResult, TheoryResult, analyze, format_report, graph_sequence
 from theory.analysis import build_context
 from theory.results import ComparableRate, GuaranteedRate, json_value
