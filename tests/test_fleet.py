@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.fleet import FleetError, expand_fleet, graph_edges
+from cosim.config.fleet import FleetError, expand_fleet, graph_edges
 
 
 def _connected(n: int, edges) -> bool:
@@ -64,3 +64,36 @@ def test_fleet_section_expands_into_vehicles_and_topology():
 def test_bad_fleet_sections_name_the_key(raw, key):
     with pytest.raises(FleetError, match=key.replace(".", r"\.")):
         expand_fleet(raw)
+
+
+FLEET_SCENARIO = """
+[run]
+stop_time = 20.0
+step = 0.1
+[coordination]
+k = 0.1
+v_L = 0.5
+[network]
+delay = 2.0
+[fleet]
+n = 5
+graph = "star"
+"""
+
+
+def test_a_scenario_with_a_fleet_section_loads_and_takes_fleet_overrides(tmp_path):
+    from cosim.config.scenario import read_scenario
+    path = tmp_path / "fleet.toml"
+    path.write_text(FLEET_SCENARIO)
+    spec, raw = read_scenario(path, ["fleet.n=7"])
+    assert list(raw["vehicles"]) == [f"auv{i}" for i in range(1, 8)]
+    assert raw["network"]["topology"] == [["auv1", f"auv{i}"] for i in range(2, 8)]
+
+
+def test_a_bad_fleet_section_names_the_file_and_key(tmp_path):
+    from cosim.config.errors import ScenarioError
+    from cosim.config.scenario import read_scenario
+    path = tmp_path / "fleet.toml"
+    path.write_text(FLEET_SCENARIO)
+    with pytest.raises(ScenarioError, match=r"fleet\.toml: fleet\.graph"):
+        read_scenario(path, ['fleet.graph="mesh"'])

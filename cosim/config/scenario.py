@@ -16,6 +16,7 @@ from pydantic import ConfigDict, Field, ValidationError
 from fmus.contract import COORDINATION_LAWS
 
 from .errors import ScenarioError, from_validation, read_toml
+from .fleet import FleetError, expand_fleet
 from .mapping import MappingTable
 from .network import Network
 from .types import Finite, Table, Text, shaped_list, shaped_table
@@ -90,6 +91,10 @@ def read_scenario(path: Path | str, overrides: Sequence[str] = ()) -> tuple[Scen
     """The validated scenario file (and the raw dict after --set); ScenarioError names file and key."""
     source = Path(path)
     raw = apply_overrides(read_toml(source, "scenario", ScenarioError), overrides, source)
+    try:   # a [fleet] section becomes vehicles and a topology (so `--set fleet.n=30` works)
+        raw = expand_fleet(raw)
+    except FleetError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     try:
         return ScenarioFile.model_validate(raw), raw
     except ValidationError as exc:
