@@ -23,6 +23,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
 
+from .errors import ConfigError
+
 Graph = Literal["line", "ring", "star", "k-nearest", "random"]
 # Initial offsets from the path, the paper's fleet of section 7 generalised: a pattern of 8 start
 # points inside the helix (m), repeated; z starts 4 m below the helix's depth offset.
@@ -31,7 +33,7 @@ _START_Y = tuple(-8.0 - 2.0 * j for j in range(8))
 _START_DZ = 4.0
 
 
-class FleetError(ValueError):
+class FleetError(ConfigError):
     """A [fleet] section that cannot make a fleet (the message names the key)."""
 
 
@@ -64,7 +66,7 @@ def graph_edges(graph: str, n: int, *, k: int = 2, p: float = 0.2, seed: int = 0
         edges = {(rng.randrange(i), i) for i in range(1, n)}   # a random tree: connected
         edges |= {(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < p}
         return sorted(edges)
-    raise FleetError(f"unknown graph family {graph!r}")
+    raise FleetError("fleet.graph", f"unknown graph family {graph!r}")
 
 
 def expand_fleet(raw: dict) -> dict:
@@ -74,21 +76,21 @@ def expand_fleet(raw: dict) -> dict:
     from pydantic import ValidationError
     table = raw["fleet"]
     if not isinstance(table, dict):
-        raise FleetError("fleet: expected a table")
+        raise FleetError("fleet", "expected a table")
     try:
         spec = FleetSpec.model_validate(table)
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(["fleet", *(str(p) for p in err["loc"])])
-        raise FleetError(f"{where}: {'unknown key' if err['type'] == 'extra_forbidden' else err['msg']}") from None
+        raise FleetError(where, "unknown key" if err["type"] == "extra_forbidden" else err["msg"]) from None
     names = [f"{spec.prefix}{i + 1}" for i in range(spec.n)]
     given = raw.get("vehicles", {})
     unknown = sorted(set(given) - set(names)) if isinstance(given, dict) else []
     if unknown:
-        raise FleetError(f"vehicles.{unknown[0]}: not a vehicle of the generated fleet ({names[0]}..{names[-1]})")
+        raise FleetError(f"vehicles.{unknown[0]}", f"not a vehicle of the generated fleet ({names[0]}..{names[-1]})")
     network = dict(raw.get("network", {}))
     if "topology" in network:
-        raise FleetError("network.topology: the [fleet] section makes the graph (fleet.graph); give one or the other")
+        raise FleetError("network.topology", "the [fleet] section makes the graph (fleet.graph); give one or the other")
     vehicles = {}
     for i, name in enumerate(names):
         z0 = float(spec.first_depth + spec.depth_spacing * i)

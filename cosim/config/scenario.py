@@ -16,7 +16,7 @@ from pydantic import ConfigDict, Field, ValidationError
 from fmus.contract import COORDINATION_LAWS
 
 from .errors import ScenarioError, from_validation, read_toml
-from .fleet import FleetError, expand_fleet
+from .fleet import FleetError, FleetSpec, expand_fleet
 from .mapping import MappingTable
 from .network import Network
 from .types import Finite, Table, Text, shaped_list, shaped_table
@@ -61,6 +61,7 @@ class ScenarioFile(Table):
     network: Network | None = None  # absent: no links
     vehicle_defaults: ParamTable = None  # type: ignore[valid-type]
     vehicles: shaped_table(Vehicle, "a table of [vehicles.<name>] tables") = None  # type: ignore[valid-type]
+    fleet: FleetSpec | None = None  # expanded into vehicles and network.topology before validation
 
 
 SECTIONS = tuple(ScenarioFile.model_fields)
@@ -94,7 +95,7 @@ def read_scenario(path: Path | str, overrides: Sequence[str] = ()) -> tuple[Scen
     try:   # a [fleet] section becomes vehicles and a topology (so `--set fleet.n=30` works)
         raw = expand_fleet(raw)
     except FleetError as exc:
-        raise ScenarioError(f"{source}: {exc}") from None
+        raise exc.located(source, ScenarioError) from None
     try:
         return ScenarioFile.model_validate(raw), raw
     except ValidationError as exc:
