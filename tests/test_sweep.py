@@ -170,3 +170,47 @@ set = {{ "run.stop_time" = 200.0, "run.transient" = 10.0 }}
     after = {p.parent.name: p.stat().st_mtime_ns for p in _done(out)}
     assert len(after) == 6 and all(after[c] == t for c, t in before.items())   # the done ones untouched
     assert len(_read_runs(out / "runs.csv")) == 6
+
+
+def _start(cmd: list[str], env: dict) -> subprocess.Popen:
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+    for proc in procs:
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.mark.slow
+def test_a_sweep_runs_unchanged_on_an_existing_scheduler(tmp_path, cpf, build_dir):
+    """`dask scheduler` and a `dask worker` started by hand (on 127.0.0.1): the scenario travels
+    with the case, which runs in the worker's own folder, and the numbers are the local ones."""
+    from network.zenoh_config import free_tcp_port
+    dask = str(Path(sys.executable).parent / "dask")
+    port = free_tcp_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "CPF_BUILD_DIR": str(build_dir)}   # the worker's default build folder
+    procs = [_start([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], env)]
+    try:
+        procs.append(_start([dask, "worker", address, "--nthreads", "1", "--nworkers", "1", "--host", "127.0.0.1",
+                             "--no-dashboard"], env))
+        sweep = _small(tmp_path, '"network.delay" = [0.0, 5.0]')
+        remote, local = tmp_path / "remote", tmp_path / "local"
+        proc = cpf("sweep", str(sweep), "--out", str(remote), "--scheduler", address, "--no-progress", timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads((remote / "sweep.json").read_text())["scheduler"] == address
+        for case in (remote / "cases").iterdir():   # run where the worker put it, not from our file
+            assert json.loads((case / "run.json").read_text())["scenario"] != str(PAPER)
+        assert cpf("sweep", str(sweep), "--out", str(local), "--workers", "1", "--no-progress").returncode == 0
+        drop = {"wall_time"}
+        strip = lambda rows: [{k: v for k, v in r.items() if k not in drop} for r in rows]  # noqa: E731
+        assert strip(_read_runs(remote / "runs.csv")) == strip(_read_runs(local / "runs.csv"))
+    finally:
+        _stop(procs)
