@@ -147,7 +147,10 @@ def run_case(payload: CasePayload) -> CaseResult:
             outcome = run_scenario(scenario, RunOptions(folder / "out", build_dir, overrides, progress=False,
                                                         plots=False, run_id=f"sweep-{payload.case_id}"))
         except Exception as exc:   # bad input found on the worker, or a crash: a row with its error
-            return CaseResult(payload.case_id, "error", f"{type(exc).__name__}: {exc}",
+            # Name the user's scenario, not the worker's copy of it.
+            text = f"{type(exc).__name__}: {exc}".replace(str(folder / "scenario" / payload.scenario_name),
+                                                          f"{payload.scenario_name} (case {payload.case_id})")
+            return CaseResult(payload.case_id, "error", text,
                               files={"error.txt": zlib.compress(traceback.format_exc().encode())})
         out = folder / "out"
         theory_path = out / "theory.json"
