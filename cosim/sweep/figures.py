@@ -36,7 +36,8 @@ def _heatmap(plt, rows: Sequence[Mapping], x: str, y: str, metric: str, title: s
     ax.set_ylabel(y)
     for i, line in enumerate(grid):
         for j, v in enumerate(line):
-            ax.text(j, i, "n/a" if math.isnan(v) else f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
+            ax.text(j, i, "n/a" if math.isnan(v) else f"{v:.3g}", ha="center", va="center",
+                    color="k" if math.isnan(v) else "w", fontsize=8)
     fig.colorbar(image, ax=ax, label=LABELS.get(metric, metric))
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
