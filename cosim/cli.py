@@ -183,19 +183,16 @@ def _cmd_sweep(args) -> int:
     return 0 if outcome.ok else 1
 
 
-def parser() -> argparse.ArgumentParser:
-    from .engine.distributed import DistributedOptions as D
-    from .engine.node import NodeOptions
-    from .run import RunOptions, default_build_dir
-    from .sweep.runner import SweepOptions
-    p = argparse.ArgumentParser(prog="cpf", description=__doc__)
-    p.add_argument("--build-dir", type=Path, default=default_build_dir(),
-                   help="where FMUs are built and unpacked (default: $CPF_BUILD_DIR or ~/.cache/cpf-cosim/build)")
-    sub = p.add_subparsers(dest="command", required=True)
+def _add_build_parser(sub) -> None:
     b = sub.add_parser("build", help="build the FMUs (only those missing or stale unless --force)")
     b.add_argument("--force", action="store_true")
     b.add_argument("--examples", action="store_true", help="also build the C vehicle example FMUs (gcc)")
     b.set_defaults(fn=_cmd_build)
+
+
+def _add_run_parser(sub) -> None:
+    from .engine.distributed import DistributedOptions as D
+    from .run import RunOptions
     r = sub.add_parser("run", help="run a scenario file")
     r.add_argument("scenario")
     r.add_argument("--out", help="output folder (default: out/<scenario name>)")
@@ -226,6 +223,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--join-timeout", type=float, default=_default(D, "join_timeout"),
                    help="s to wait for every node to join and get ready (default: %(default)s)")
     r.set_defaults(fn=_cmd_run)
+
+
+def _add_node_parser(sub) -> None:
+    from .engine.node import NodeOptions
     n = sub.add_parser("node", help="host FMU instances of a distributed run")
     n.add_argument("--connect", action="append", default=[], required=True, metavar="ENDPOINT",
                    help="the master's endpoint, e.g. tcp/192.0.2.10:7447")
@@ -236,6 +237,9 @@ def parser() -> argparse.ArgumentParser:
     n.add_argument("--wait", type=float, default=_default(NodeOptions, "wait"),
                    help="s to wait for the master before giving up (default: %(default)s)")
     n.set_defaults(fn=_cmd_node)
+
+
+def _add_check_fmu_parser(sub) -> None:
     c = sub.add_parser("check-fmu", help="check an FMU: FMI kind, platforms, contract variables, a few steps")
     c.add_argument("fmu", nargs="?", help="the FMU file (default with --scenario: the vehicle's FMU)")
     c.add_argument("--role", default="vehicle", choices=["vehicle", "none"])
@@ -246,14 +250,23 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
     c.add_argument("--kind", choices=["cs", "me"], help="default: co-simulation when the FMU has it")
     c.set_defaults(fn=_cmd_check_fmu)
+
+
+def _add_schema_parser(sub) -> None:
     sc = sub.add_parser("schema", help="print the JSON Schema of a configuration file format")
     sc.add_argument("file", nargs="?", default="scenario", choices=["scenario", "mapping", "deployment"])
     sc.set_defaults(fn=_cmd_schema)
+
+
+def _add_theory_parser(sub) -> None:
     t = sub.add_parser("theory", help="what the paper's analysis says about a scenario (alpha, T0, UCM, theorems)")
     t.add_argument("scenario")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     t.add_argument("--json", help="also write the full analysis as JSON here")
     t.set_defaults(fn=_cmd_theory)
+
+
+def _add_monitor_parser(sub) -> None:
     m = sub.add_parser("monitor", help="watch a run's network traffic live over Zenoh")
     m.add_argument("run_dir", nargs="?", help="the run's output folder (its run.json names endpoint and run id)")
     m.add_argument("--connect", help="Zenoh endpoint of the run, e.g. tcp/127.0.0.1:7447")
@@ -263,6 +276,10 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     m.add_argument("--wait", type=float, default=30.0, help="how long to wait for the run to start")
     m.set_defaults(fn=_cmd_monitor)
+
+
+def _add_sweep_parser(sub) -> None:
+    from .sweep.runner import SweepOptions
     sw = sub.add_parser("sweep", help="run a sweep file: a grid of scenario overrides x seeds, on Dask")
     sw.add_argument("sweep")
     sw.add_argument("--out", help="output folder (default: out/<sweep name>)")
@@ -271,9 +288,27 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(fn=_cmd_sweep)
+
+
+def _add_plot_parser(sub) -> None:
     pl = sub.add_parser("plot", help="draw trajectories.png and coordination.png of a run folder")
     pl.add_argument("out_dir")
     pl.set_defaults(fn=_cmd_plot)
+
+
+# In the order `cpf --help` lists them.
+_SUBCOMMANDS = (_add_build_parser, _add_run_parser, _add_node_parser, _add_check_fmu_parser, _add_schema_parser,
+                _add_theory_parser, _add_monitor_parser, _add_sweep_parser, _add_plot_parser)
+
+
+def parser() -> argparse.ArgumentParser:
+    from .run import default_build_dir
+    p = argparse.ArgumentParser(prog="cpf", description=__doc__)
+    p.add_argument("--build-dir", type=Path, default=default_build_dir(),
+                   help="where FMUs are built and unpacked (default: $CPF_BUILD_DIR or ~/.cache/cpf-cosim/build)")
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in _SUBCOMMANDS:
+        add(sub)
     return p
 
 
