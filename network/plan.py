@@ -143,22 +143,10 @@ class Link:
 
 
 def _make_decider(link: Link, receive: bool, send: SendSchedule) -> Decider:
-    is_up = link.schedule.is_up
-    d = link.delay_steps
     lost = link.loss.lost if link.loss is not None else None
     if link.jitter is None and not link.delay_changes and lost is None:
-        # The paper's links: a constant delay and a state schedule.
-        if isinstance(link.schedule, AlwaysUp):
-            return lambda s: s + d
-        if d == 0 or receive:
-            def decide_const(s: int) -> int | None:
-                t = s + d
-                return t if is_up(t) else None
-        else:
-            def decide_const(s: int) -> int | None:
-                return s + d if is_up(s) else None
-        return decide_const
-
+        return _constant_decider(link, receive)
+    is_up, d = link.schedule.is_up, link.delay_steps
     delay_at = link.delay_at if link.delay_changes else None
     jitter_at = link.jitter.at if link.jitter is not None and link.jitter.max_steps > 0 else None
 
@@ -174,9 +162,27 @@ def _make_decider(link: Link, receive: bool, send: SendSchedule) -> Decider:
             t = raw(s)
             return t if passes(s, t) else None
         return decide_any
+    return _fifo_decider(raw, passes, send)
 
-    # First in, first out: D(s_n) = max(raw(s_n), D of the latest delivered s_m, m < n),
-    # over the send steps s_0 < s_1 < ... >= 0, computed in order and memoized.
+
+def _constant_decider(link: Link, receive: bool) -> Decider:
+    """The paper's links: a constant delay and a state schedule."""
+    is_up, d = link.schedule.is_up, link.delay_steps
+    if isinstance(link.schedule, AlwaysUp):
+        return lambda s: s + d
+    if d == 0 or receive:
+        def decide_const(s: int) -> int | None:
+            t = s + d
+            return t if is_up(t) else None
+    else:
+        def decide_const(s: int) -> int | None:
+            return s + d if is_up(s) else None
+    return decide_const
+
+
+def _fifo_decider(raw: Callable[[int], int], passes: Callable[[int, int], bool], send: SendSchedule) -> Decider:
+    """First in, first out: D(s_n) = max(raw(s_n), D of the latest delivered s_m, m < n),
+    over the send steps s_0 < s_1 < ... >= 0, computed in order and memoized."""
     first, period = send.next_send(0), send.period_steps
     results: list[int | None] = []
     latest: list[int] = []  # latest delivery step after message n (_NEVER if none yet)
