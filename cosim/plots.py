@@ -25,20 +25,12 @@ def _vehicles(cols: dict, meta: dict) -> list[str]:
     return meta.get("vehicles") or sorted({c.split(".")[0] for c in cols if c.endswith(".gamma")})
 
 
-def plot_run(out_dir: Path) -> list[Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def _trajectories(plt, cols: dict, meta: dict, vehicles: list[str], path: Path) -> Path:
+    """Fig. 4: the 3-D trajectories, the paths dashed, the formation at four instants."""
     from fmus.physics.params import path_array
     from fmus.physics.path import helix
 
-    out_dir = Path(out_dir)
-    cols, meta = _load(out_dir)
-    vehicles = _vehicles(cols, meta)
     t = cols["time"]
-    written = []
-
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     for i, v in enumerate(vehicles):
@@ -62,11 +54,14 @@ def plot_run(out_dir: Path) -> list[Path]:
     ax.set_zlabel("up -z [m]")
     ax.set_title("CPF of AUVs: trajectories (dashed: paths; o start, ^ end)")
     ax.legend(loc="upper left")
-    path = out_dir / "trajectories.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
-    written.append(path)
+    return path
 
+
+def _coordination(plt, cols: dict, meta: dict, vehicles: list[str], path: Path) -> Path:
+    """Fig. 5: coordination errors against the first vehicle, and path-following errors."""
+    t = cols["time"]
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     first = vehicles[0]
     for i, v in enumerate(vehicles[1:], start=1):
@@ -83,8 +78,18 @@ def plot_run(out_dir: Path) -> list[Path]:
     ax2.set_ylabel("PF error |e| [m]")
     ax2.set_xlabel("time [s]")
     ax2.legend()
-    path = out_dir / "coordination.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
-    written.append(path)
-    return written
+    return path
+
+
+def plot_run(out_dir: Path) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    cols, meta = _load(out_dir)
+    vehicles = _vehicles(cols, meta)
+    return [_trajectories(plt, cols, meta, vehicles, out_dir / "trajectories.png"),
+            _coordination(plt, cols, meta, vehicles, out_dir / "coordination.png")]
