@@ -5,15 +5,20 @@ was given, and for an unknown name the nearest known ones ("did you mean ...?").
 """
 from __future__ import annotations
 
-import difflib
 import re
 import tomllib
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 from pydantic_core import PydanticCustomError
+
+from ..suggest import did_you_mean, nearest
+
+__all__ = ["ConfigError", "DeploymentError", "MappingError", "NetworkConfigError", "ScenarioError",
+           "describe", "did_you_mean", "fail", "from_validation", "join_path", "nearest", "read_toml",
+           "unknown_keys", "unknown_keys_error"]
 
 TAG = "~"  # loc elements of our tagged unions start with this; they are not keys of the file
 
@@ -45,16 +50,6 @@ class MappingError(ConfigError):
 
 class DeploymentError(ConfigError):
     """A deployment file is invalid."""
-
-
-def nearest(word: str, choices: Iterable[str], n: int = 3, cutoff: float = 0.6) -> list[str]:
-    """The names in ``choices`` closest to ``word`` (the project's one "did you mean" rule)."""
-    return difflib.get_close_matches(word, list(choices), n=n, cutoff=cutoff)
-
-
-def did_you_mean(word: str, choices: Iterable[str]) -> str:
-    near = nearest(word, choices)
-    return f"; did you mean {', '.join(near)}?" if near else ""
 
 
 def unknown_keys(keys: Sequence[str], allowed: Sequence[str], table: str = "") -> str:

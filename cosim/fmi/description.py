@@ -7,7 +7,6 @@ carries one.
 """
 from __future__ import annotations
 
-import difflib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +14,8 @@ from typing import Collection, Mapping, Protocol
 
 import fmpy
 from fmpy import read_model_description
+
+from ..suggest import nearest, nearest_note
 
 KIND_NAMES = {"cs": "co-simulation", "me": "model exchange"}
 
@@ -98,19 +99,17 @@ class HasVariables(Protocol):
 
 def nearest_names(model: HasVariables, name: str, causality: str | None = None,
                   n: int = 4, cutoff: float = 0.6) -> list[str]:
-    """The variable names closest to `name` (difflib), those of `causality` first."""
+    """The variable names closest to `name`, those of `causality` first."""
     pool = [v.name for v in model.variables.values() if causality is None or v.causality == causality]
-    near = difflib.get_close_matches(name, pool, n=n, cutoff=cutoff)
+    near = nearest(name, pool, n, cutoff)
     if len(near) < n and causality is not None:
-        near += [m for m in difflib.get_close_matches(name, list(model.variables), n=n, cutoff=cutoff)
-                 if m not in near][:n - len(near)]
+        near += [m for m in nearest(name, model.variables, n, cutoff) if m not in near][:n - len(near)]
     return near
 
 
 def missing_variable_message(model: HasVariables, name: str, causality: str | None = None) -> str:
     near = nearest_names(model, name, causality)
-    return (f"{model.path}: no variable '{name}'"
-            + (f"; nearest: {', '.join(near)}" if near else ""))
+    return f"{model.path}: no variable '{name}'" + nearest_note(near)
 
 
 def check_causality(model: HasVariables, name: str, expected: str | Collection[str]) -> Variable:
