@@ -64,6 +64,7 @@ if str(ROOT) not in sys.path:
 
 import zenoh  # noqa: E402
 
+from cosim.engine.grid import StepGrid  # noqa: E402
 from cosim.engine.recorder import NetworkLog  # noqa: E402
 from fleet import fleet_toml  # noqa: E402  (benchmarks/fleet.py)
 from cosim.run import RunOptions, run_scenario  # noqa: E402
@@ -395,7 +396,7 @@ def cosim_share(args, tmp: Path) -> dict:
     no_net = tmp / f"fleet-ring-{args.vehicles}-nonet.toml"
     with_net.write_text(fleet_toml(args.vehicles, args.stop_time, empty=False), encoding="utf-8")
     no_net.write_text(fleet_toml(args.vehicles, args.stop_time, empty=True), encoding="utf-8")
-    steps = int(round(args.stop_time / STEP))
+    steps = StepGrid.from_stop_time(args.stop_time, STEP).n_steps
     fig: dict = {"vehicles": args.vehicles, "fmus": 2 * args.vehicles, "stop_time_s": args.stop_time,
                  "steps": steps, "repeat": args.repeat, "build_dir": str(build_dir),
                  "scenario_with_network": with_net.read_text(encoding="utf-8")}

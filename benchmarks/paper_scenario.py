@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from cosim.engine.grid import StepGrid, whole_steps  # noqa: E402
 from cosim.fmi import load_model  # noqa: E402
 from cosim.reference import run_reference  # noqa: E402
 from cosim.run import RunOptions, run_scenario  # noqa: E402
@@ -188,7 +189,7 @@ def comm_step_figures(scn, res, t_check: float) -> dict:
     # up: gamma_13' = -k gamma_13 (1 and 3 both hear 2); down: both run at v_L*, frozen.
     a, mid, b = "auv1", "auv2", "auv3"
     h, kk = scn.step, scn.k
-    n_check = int(round(t_check / h))
+    n_check = whole_steps(t_check, h, "t_check")
     up1 = [delivered(scn.plan, mid, a, k) for k in range(n_check)]
     up3 = [delivered(scn.plan, mid, b, k) for k in range(n_check)]
     n_on = sum(up1)
@@ -263,7 +264,7 @@ def main() -> None:
             f"{co_last['steps']} steps, {co_last['status']}), reference {w:.2f} s, "
             f"co-sim with a Zenoh session per port {per_port['wall']:.2f} s")
     steps = co_last["steps"]
-    ref_steps = int(round(scn.stop_time / scn.step))
+    ref_steps = StepGrid.from_stop_time(scn.stop_time, scn.step).n_steps
     cs, ls, rs, ps = stats(co_walls), stats(co_loops), stats(ref_walls), stats(per_port_walls)
     agree = None
     if co_last["gammas"]:

@@ -126,7 +126,8 @@ def theory_of(scn) -> TheoryResult:
     """What the paper's analysis says about this scenario (the theory package)."""
     from theory import analyze
     pf_types = {v: int(start.get("pf_type", 2)) for v, start in scn.vehicles.items()}
-    return analyze(scn.plan, list(scn.vehicles), int(round(scn.stop_time / scn.step)), scn.step,
+    grid = StepGrid.from_stop_time(scn.stop_time, scn.step)
+    return analyze(scn.plan, list(scn.vehicles), grid.n_steps, grid.step,
                    k=scn.k, v_L=scn.v_L, tau=scn.tau, law=scn.law, pf_types=pf_types)
 
 
