@@ -14,7 +14,7 @@ import struct
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -153,101 +153,133 @@ def _client_config(options: NodeOptions) -> zenoh.Config:
     return config
 
 
+@dataclass
+class _Hosted:
+    """What the set-up built: the node's Master, its ports and its node-to-node signals."""
+    ports: dict[str, Port] = field(default_factory=dict)
+    signals: _Signals | None = None
+    master: Master | None = None
+    grid: StepGrid | None = None
+
+    def close(self) -> None:
+        if self.master is not None:
+            self.master.close()
+        if self.signals is not None:
+            self.signals.close()
+        for port in self.ports.values():
+            port.close()
+
+
+class _Inbox:
+    """Zenoh callbacks into one queue: the node sleeps in queue.get until the master speaks or
+    leaves (no polling: nodes share the cores with the master)."""
+
+    def __init__(self, run_id: str, wait: float, say, hosted: _Hosted) -> None:
+        self.run_id, self.wait, self.say, self.hosted = run_id, wait, say, hosted
+        self._events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload)
+
+    def put(self, kind: str, sample) -> None:
+        self._events.put((kind, sample.payload.to_bytes()))
+
+    def on_master(self, sample) -> None:
+        gone = sample.kind == zenoh.SampleKind.DELETE
+        self._events.put(("gone", b"") if gone else ("alive", b""))
+        signals = self.hosted.signals
+        if gone and signals is not None:   # a step may be waiting for another node
+            signals.abort("the master is gone")
+
+    def next(self, kinds: tuple[str, ...], what: str) -> bytes | None:
+        """The next payload of one of `kinds`; None when the master is gone or silent too long."""
+        while True:
+            try:
+                kind, payload = self._events.get(timeout=self.wait)
+            except queue.Empty:
+                self.say(f"no {what} from a master of run '{self.run_id}' within {self.wait} s: exiting")
+                return None
+            if kind == "gone":
+                self.say("the master is gone: exiting")
+                return None
+            if kind in kinds:
+                return payload
+
+
+def _set_up(hosted: _Hosted, session: zenoh.Session, spec: dict, options: NodeOptions) -> None:
+    """Build this node's share of the System from the master's set-up message, join the network
+    and set the FMUs up; fills `hosted` as it goes, so a failure closes what was built."""
+    build_dir = options.build_dir
+    fmus = {fname: fmu_cache_path(build_dir, fname, base64.b64decode(blob)) for fname, blob in spec["fmus"].items()}
+    system = _system(spec["system"], fmus)
+    for node, sources in spec["sources"].items():
+        port = Port(session, options.run_id, node, sources, spec["freshness_steps"], SendSchedule(*spec["send"][node]))
+        hosted.ports[node] = port
+        port.handshake(timeout=options.wait)
+    hosted.grid = StepGrid(spec["step"], spec["n_steps"])   # the master's grid, as built once there
+    master_options = MasterOptions(step=hosted.grid.step, stop_time=spec["stop_time"],
+                                   extract_dir=Path(build_dir) / "extracted", progress=False)
+    if system.exports or system.imports:
+        hosted.signals = _Signals(session, options.run_id, system, spec["step_timeout"])
+    hosted.master = Master(system, master_options, _Ports(hosted.ports, spec["step_timeout"]), _LastRow(),
+                           signals=hosted.signals)
+    hosted.master.setup()
+
+
+def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say) -> int:
+    """Step when the master says, reply with the recorded row; returns the exit code."""
+    master, grid = hosted.master, hosted.grid
+    while True:
+        payload = inbox.next(("cmd",), "command")
+        if payload is None:
+            return 3
+        (k,) = CMD.unpack(payload)
+        if k == STOP:
+            return 0
+        try:
+            if not 0 <= k <= grid.n_steps:
+                raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
+            master.step_once(k)
+        except Exception as exc:  # the FMU's error, with its name, time and log
+            reply.put(REPLY_HEAD.pack(k, 1) + str(exc).encode())
+            say(f"failed at step {k}: {exc}")
+            return 1
+        row = master.recorder.row
+        reply.put(REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:]))
+
+
 def serve(options: NodeOptions) -> int:
     """Run one node until the master stops it; returns a process exit code."""
-    connect, run_id, name, build_dir, wait = (options.connect, options.run_id, options.name, options.build_dir,
-                                              options.wait)
+    run_id, name = options.run_id, options.name
+
     def say(text: str) -> None:
         print(f"cpf node {name}: {text}", file=sys.stderr, flush=True)
 
-    session = _open_client(_client_config(options), connect, wait, say)
+    session = _open_client(_client_config(options), options.connect, options.wait, say)
     if session is None:
         return 3
-    events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload) from Zenoh callbacks
     with session:
         base = key(run_id, "node", name)
-        # Callbacks into one queue: the node sleeps in queue.get until the master speaks or
-        # leaves (no polling: nodes share the cores with the master).  Undeclared in finally.
-        setup_sub = session.declare_subscriber(base + "/setup",
-                                               lambda s: events.put(("setup", s.payload.to_bytes())))
-        cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: events.put(("cmd", s.payload.to_bytes())))
+        hosted = _Hosted()
+        inbox = _Inbox(run_id, options.wait, say, hosted)
+        # Undeclared in finally.
+        setup_sub = session.declare_subscriber(base + "/setup", lambda s: inbox.put("setup", s))
+        cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: inbox.put("cmd", s))
         reply = session.declare_publisher(base + "/reply", congestion_control=zenoh.CongestionControl.BLOCK)
         ready = session.declare_publisher(base + "/ready", congestion_control=zenoh.CongestionControl.BLOCK)
-        signals = None
-
-        def on_master(sample) -> None:
-            gone = sample.kind == zenoh.SampleKind.DELETE
-            events.put(("gone", b"") if gone else ("alive", b""))
-            if gone and signals is not None:   # a step may be waiting for another node
-                signals.abort("the master is gone")
-
         master_alive = session.liveliness().declare_subscriber(
-            key(run_id, "alive", "master"), history=True, handler=on_master)
+            key(run_id, "alive", "master"), history=True, handler=inbox.on_master)
         token = session.liveliness().declare_token(key(run_id, "alive", name))
-        master = None
-        ports: dict[str, Port] = {}
-
-        def next_event(kinds: tuple[str, ...], what: str):
-            while True:
-                try:
-                    kind, payload = events.get(timeout=wait)
-                except queue.Empty:
-                    say(f"no {what} from a master of run '{run_id}' within {wait} s: exiting")
-                    return None
-                if kind == "gone":
-                    say("the master is gone: exiting")
-                    return None
-                if kind in kinds:
-                    return payload
-
         try:
-            payload = next_event(("setup",), "set-up")
+            payload = inbox.next(("setup",), "set-up")
             if payload is None:
                 return 3
             spec = json.loads(payload)
             try:
-                fmus = {fname: fmu_cache_path(build_dir, fname, base64.b64decode(blob))
-                        for fname, blob in spec["fmus"].items()}
-                system = _system(spec["system"], fmus)
-                for node, sources in spec["sources"].items():
-                    port = Port(session, run_id, node, sources, spec["freshness_steps"],
-                                SendSchedule(*spec["send"][node]))
-                    ports[node] = port
-                    port.handshake(timeout=wait)
-                grid = StepGrid(spec["step"], spec["n_steps"])   # the master's grid, as built once there
-                master_options = MasterOptions(step=grid.step, stop_time=spec["stop_time"],
-                                               extract_dir=Path(build_dir) / "extracted", progress=False)
-                if system.exports or system.imports:
-                    signals = _Signals(session, run_id, system, spec["step_timeout"])
-                master = Master(system, master_options, _Ports(ports, spec["step_timeout"]), _LastRow(), signals=signals)
-                master.setup()
+                _set_up(hosted, session, spec, options)
             except Exception as exc:
                 ready.put(f"{type(exc).__name__}: {exc}".encode())
                 say(f"set-up failed: {exc}")
                 return 1
             ready.put(b"")
-            while True:
-                payload = next_event(("cmd",), "command")
-                if payload is None:
-                    return 3
-                (k,) = CMD.unpack(payload)
-                if k == STOP:
-                    return 0
-                try:
-                    if not 0 <= k <= grid.n_steps:
-                        raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
-                    master.step_once(k)
-                except Exception as exc:  # the FMU's error, with its name, time and log
-                    reply.put(REPLY_HEAD.pack(k, 1) + str(exc).encode())
-                    say(f"failed at step {k}: {exc}")
-                    return 1
-                row = master.recorder.row
-                reply.put(REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:]))
+            return _command_loop(inbox, hosted, reply, say)
         finally:
-            if master is not None:
-                master.close()
-            if signals is not None:
-                signals.close()
-            for port in ports.values():
-                port.close()
+            hosted.close()
             undeclare_all((token, master_alive, setup_sub, cmd_sub, reply, ready))
