@@ -38,11 +38,6 @@ Run:  .venv/bin/python benchmarks/network.py [--repeat 3] [--steps 1000] [--stop
 """
 from __future__ import annotations
 
-try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
-
 import argparse
 import functools
 import gc
@@ -61,6 +56,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from cosim.exit import before_loading_fmus, hard_exit  # noqa: E402
+
+before_loading_fmus()   # the host imports numba before an FMU does (cosim/exit.py)
 
 import zenoh  # noqa: E402
 
@@ -583,10 +582,8 @@ if __name__ == "__main__":
     code = 0
     try:
         main()
-    except Exception:  # still skip the pythonfmu exit-time destructor
+    except Exception:  # still end through hard_exit: FMUs ran here (cosim/exit.py)
         import traceback
         traceback.print_exc()
         code = 1
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    hard_exit(code)

@@ -15,11 +15,6 @@ Run:  .venv/bin/python benchmarks/paper_scenario.py [--repeat 3] [--build-dir DI
 """
 from __future__ import annotations
 
-try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
-
 import argparse
 import itertools
 import json
@@ -36,6 +31,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from cosim.exit import before_loading_fmus, hard_exit  # noqa: E402
+
+before_loading_fmus()   # the host imports numba before an FMU does (cosim/exit.py)
 
 from cosim.engine.grid import StepGrid, whole_steps  # noqa: E402
 from cosim.fmi import load_model  # noqa: E402
@@ -395,10 +394,8 @@ if __name__ == "__main__":
     code = 0
     try:
         main()
-    except Exception:  # still skip the pythonfmu exit-time destructor
+    except Exception:  # still end through hard_exit: FMUs ran here (cosim/exit.py)
         import traceback
         traceback.print_exc()
         code = 1
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    hard_exit(code)

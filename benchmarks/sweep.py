@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[0] = str(ROOT)   # not benchmarks/: its distributed.py would shadow dask's `distributed`
 
 from benchmarks.fleet import fleet_toml  # noqa: E402
+from cosim.exit import hard_exit  # noqa: E402
 
 
 def _sweep_file(folder: Path, cases: int, stop_time: float) -> Path:
@@ -132,8 +133,7 @@ def main() -> None:
         part1(args.build_dir, args.cases, args.stop_time, args.workers)
     if args.skip != "2":
         part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time)
-    sys.stdout.flush()
-    os._exit(0)   # FMUs were loaded in this process (pythonfmu 0.7.0's exit-time fault, see cosim/cli.py)
+    hard_exit(0)   # FMUs were loaded in this process (cosim/exit.py)
 
 
 if __name__ == "__main__":
