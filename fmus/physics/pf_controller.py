@@ -2,10 +2,10 @@
 
 Notation follows the appendix; a = R^T p_d^gamma, b = R^T p_d^gamma^2.  Every gamma_dot
 inside the law is replaced by v_L (constant here, so v_L^gamma = 0), as the paper says.
-Errata applied (see shared/DESIGN.md): Gamma = S(M a) - M S(a) (the printed sign is the
-wrong way round) and W2 = W1 + phi^T M^2 phi / 2.  h3 = d(beta1)/dt is computed exactly
-by propagating time derivatives through every intermediate (forward-mode chain rule);
-h4 = d(beta1)/d(gamma) by the same code with a gamma-only tangent.
+Errata applied (docs/design.md, "Errata of the paper"): Gamma = S(M a) - M S(a) (the
+printed sign is the wrong way round) and W2 = W1 + phi^T M^2 phi / 2.  h3 = d(beta1)/dt is
+computed exactly by propagating time derivatives through every intermediate (forward-mode
+chain rule); h4 = d(beta1)/d(gamma) by the same code with a gamma-only tangent.
 """
 from __future__ import annotations
 
