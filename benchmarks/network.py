@@ -38,11 +38,6 @@ Run:  .venv/bin/python benchmarks/network.py [--repeat 3] [--steps 1000] [--stop
 """
 from __future__ import annotations
 
-try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
-
 import argparse
 import functools
 import gc
@@ -62,8 +57,13 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from cosim.exit import before_loading_fmus, hard_exit  # noqa: E402
+
+before_loading_fmus()   # the host imports numba before an FMU does (cosim/exit.py)
+
 import zenoh  # noqa: E402
 
+from cosim.engine.grid import StepGrid  # noqa: E402
 from cosim.engine.recorder import NetworkLog  # noqa: E402
 from fleet import fleet_toml  # noqa: E402  (benchmarks/fleet.py)
 from cosim.run import RunOptions, run_scenario  # noqa: E402
@@ -395,7 +395,7 @@ def cosim_share(args, tmp: Path) -> dict:
     no_net = tmp / f"fleet-ring-{args.vehicles}-nonet.toml"
     with_net.write_text(fleet_toml(args.vehicles, args.stop_time, empty=False), encoding="utf-8")
     no_net.write_text(fleet_toml(args.vehicles, args.stop_time, empty=True), encoding="utf-8")
-    steps = int(round(args.stop_time / STEP))
+    steps = StepGrid.from_stop_time(args.stop_time, STEP).n_steps
     fig: dict = {"vehicles": args.vehicles, "fmus": 2 * args.vehicles, "stop_time_s": args.stop_time,
                  "steps": steps, "repeat": args.repeat, "build_dir": str(build_dir),
                  "scenario_with_network": with_net.read_text(encoding="utf-8")}
@@ -582,10 +582,8 @@ if __name__ == "__main__":
     code = 0
     try:
         main()
-    except Exception:  # still skip the pythonfmu exit-time destructor
+    except Exception:  # still end through hard_exit: FMUs ran here (cosim/exit.py)
         import traceback
         traceback.print_exc()
         code = 1
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    hard_exit(code)

@@ -15,11 +15,6 @@ Run:  .venv/bin/python benchmarks/paper_scenario.py [--repeat 3] [--build-dir DI
 """
 from __future__ import annotations
 
-try:  # numba imported inside an FMU first makes process exit fragile (DESIGN.md)
-    import numba  # noqa: F401
-except ImportError:
-    pass
-
 import argparse
 import itertools
 import json
@@ -37,6 +32,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from cosim.exit import before_loading_fmus, hard_exit  # noqa: E402
+
+before_loading_fmus()   # the host imports numba before an FMU does (cosim/exit.py)
+
+from cosim.engine.grid import StepGrid, whole_steps  # noqa: E402
 from cosim.fmi import load_model  # noqa: E402
 from cosim.reference import run_reference  # noqa: E402
 from cosim.run import RunOptions, run_scenario  # noqa: E402
@@ -188,7 +188,7 @@ def comm_step_figures(scn, res, t_check: float) -> dict:
     # up: gamma_13' = -k gamma_13 (1 and 3 both hear 2); down: both run at v_L*, frozen.
     a, mid, b = "auv1", "auv2", "auv3"
     h, kk = scn.step, scn.k
-    n_check = int(round(t_check / h))
+    n_check = whole_steps(t_check, h, "t_check")
     up1 = [delivered(scn.plan, mid, a, k) for k in range(n_check)]
     up3 = [delivered(scn.plan, mid, b, k) for k in range(n_check)]
     n_on = sum(up1)
@@ -263,7 +263,7 @@ def main() -> None:
             f"{co_last['steps']} steps, {co_last['status']}), reference {w:.2f} s, "
             f"co-sim with a Zenoh session per port {per_port['wall']:.2f} s")
     steps = co_last["steps"]
-    ref_steps = int(round(scn.stop_time / scn.step))
+    ref_steps = StepGrid.from_stop_time(scn.stop_time, scn.step).n_steps
     cs, ls, rs, ps = stats(co_walls), stats(co_loops), stats(ref_walls), stats(per_port_walls)
     agree = None
     if co_last["gammas"]:
@@ -394,10 +394,8 @@ if __name__ == "__main__":
     code = 0
     try:
         main()
-    except Exception:  # still skip the pythonfmu exit-time destructor
+    except Exception:  # still end through hard_exit: FMUs ran here (cosim/exit.py)
         import traceback
         traceback.print_exc()
         code = 1
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    hard_exit(code)
