@@ -67,7 +67,8 @@ import zenoh  # noqa: E402
 from cosim.engine.recorder import NetworkLog  # noqa: E402
 from fleet import fleet_toml  # noqa: E402  (benchmarks/fleet.py)
 from cosim.run import RunOptions, run_scenario  # noqa: E402
-from network.emulator import (InProcessNetwork, MessageRecord)
+from network.inprocess import InProcessNetwork  # noqa: E402
+from network.wire import MessageRecord  # noqa: E402
 from cosim.config import plan_from_config  # noqa: E402
 
 TARGET_SHARE = 0.20     # network time / whole co-simulation wall time

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmus.build import build_all, precompile
-from network.emulator import InProcessNetwork
+from network.inprocess import InProcessNetwork
 from theory.results import TheoryResult
 
 from .engine.distributed import DistributedOptions
@@ -45,7 +45,7 @@ class RunOptions:
     plots: bool = True
     run_id: str | None = None
     distributed: DistributedOptions | None = None   # None: every FMU in this process
-    network_sessions: str = "shared"          # in-process: see network.emulator.InProcessNetwork
+    network_sessions: str = "shared"          # in-process: see network.inprocess.InProcessNetwork
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from cosim.engine.master import Master, MasterOptions
 from cosim.engine.recorder import NetworkLog, ResultsRecorder
 from cosim.scenario import build_system, load_scenario
 from cosim.engine.system import Connection, InstanceSpec, System, feedthrough_order
-from network.emulator import InProcessNetwork
+from network.inprocess import InProcessNetwork
 from tests.conftest import ROOT
 
 N_STEPS = 20

@@ -16,17 +16,11 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from network.emulator import (
-    SESSION_LAYOUTS,
-    Emulator,
-    InProcessNetwork,
-    MessageRecord,
-    NetworkProtocolError,
-    NetworkTimeout,
-    Port,
-    connect_all,
-    key_rx,
-)
+from network.auth import RunKey
+from network.emulator import Emulator
+from network.inprocess import SESSION_LAYOUTS, InProcessNetwork
+from network.port import Port, connect_all
+from network.wire import MessageRecord, NetworkProtocolError, NetworkTimeout, key_rx
 from cosim.config import plan_from_config
 from network.schedule import NetworkPlan
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
@@ -263,8 +257,9 @@ def test_handshake_times_out_naming_the_port() -> None:
     with zenoh.open(peer_config(listen=[endpoint])) as em_session, zenoh.open(
         peer_config(connect=[endpoint])
     ) as port_session:
-        emulator = Emulator(em_session, "run-a", plan, NODES, lambda r: None)
-        lost = Port(port_session, "run-b", "auv2", ("auv1", "auv3"))  # other run: never acked
+        key = RunKey.fresh()
+        emulator = Emulator(em_session, "run-a", plan, NODES, lambda r: None, key=key)
+        lost = Port(port_session, "run-b", "auv2", ("auv1", "auv3"), key=key)  # other run: never acked
         try:
             with pytest.raises(NetworkTimeout, match=r"port\(s\) auv2 not acknowledged within 0.3 s"):
                 connect_all(emulator, [lost], timeout=0.3)
@@ -288,7 +283,7 @@ def test_process_exits_by_itself_after_a_run() -> None:
     guards against a hang)."""
     script = textwrap.dedent(
         """
-        from network.emulator import InProcessNetwork
+        from network.inprocess import InProcessNetwork
         from cosim.config import plan_from_config
         plan = plan_from_config({"topology": [["a", "b"]], "delay": 0.2}, ["a", "b"], 0.1)
         with InProcessNetwork("exit", plan, lambda r: None, timeout=5.0) as net:
@@ -310,11 +305,12 @@ def test_receivers_only_report_their_listed_sources() -> None:
     sessions = [zenoh.open(peer_config(listen=[endpoint]))]
     try:
         sessions += [zenoh.open(peer_config(connect=[endpoint])) for _ in NODES]
-        emulator = Emulator(sessions[0], "only", plan, NODES, lambda r: None)
+        key = RunKey.fresh()
+        emulator = Emulator(sessions[0], "only", plan, NODES, lambda r: None, key=key)
         ports = [
-            Port(sessions[1], "only", "auv1", ("auv2",)),
-            Port(sessions[2], "only", "auv2", ("auv1",)),
-            Port(sessions[3], "only", "auv3", ("auv2",)),
+            Port(sessions[1], "only", "auv1", ("auv2",), key=key),
+            Port(sessions[2], "only", "auv2", ("auv1",), key=key),
+            Port(sessions[3], "only", "auv3", ("auv2",), key=key),
         ]
         try:
             connect_all(emulator, ports, timeout=5.0)
@@ -454,7 +450,7 @@ def test_watermark_and_protocol_with_send_periods() -> None:
         ports["auv3"].send(3, 3.0)
         assert em.pump(until_step=5, timeout=2.0) == 5  # auv3 complete up to 5, auv1 up to 6
         # A sender skipping one of its send steps breaks the protocol.
-        ports["auv3"]._tx_put(struct.pack("<qd", 9, 3.0))  # 6 is due first
+        ports["auv3"]._publish(9, 3.0)  # signed, but 6 is due first
         with pytest.raises(NetworkProtocolError, match=r"'auv3' sent step 9 after step 3, expected step 6"):
             em.pump(until_step=6, timeout=2.0)
 

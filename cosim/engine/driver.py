@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping, Protocol, runtime_checkable
 
-from network.emulator import InProcessNetwork
+from network.inprocess import InProcessNetwork
 
 from .master import Master, MasterOptions
 from .system import System
