@@ -240,6 +240,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                                   "dropped": netlog.dropped},
                         wall_time=wall, steps=steps_done, status=status,
                         error=None if error is None else (str(error) or type(error).__name__))
+    # Samples refused because they were not signed with the run's key (network/auth.py).
+    summary["intrusions"] = {"dropped": 0, "keys": {}} if driver is None else driver.intrusions.to_json()
     _add_theory(summary, scn, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if options.plots and recorder.count > 1:

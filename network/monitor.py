@@ -1,12 +1,11 @@
 """Watch a run's network traffic live: a plain Zenoh subscriber on cpf/<run_id>/net/**.
 
-Any Zenoh client can do the same; this one decodes the payloads (network/emulator.py
+Any Zenoh client can do the same; this one decodes the payloads (network/wire.py
 documents the key space) and prints per-link counts, or every message with `raw`.
 It stops by itself when the run ends (no traffic for `idle` seconds) or after `duration`.
 """
 from __future__ import annotations
 
-import struct
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -14,10 +13,8 @@ from typing import Callable, TextIO
 
 import zenoh
 
+from .wire import CLOCK, RX
 from .zenoh_config import peer_config
-
-RX = struct.Struct("<qqd")
-CLOCK = struct.Struct("<q")
 
 
 @dataclass

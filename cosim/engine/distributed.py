@@ -7,13 +7,20 @@ single process, so a distributed run gives the same numbers, value for value.
 
 Key space of a run (besides the emulator's cpf/<run_id>/net/**):
   cpf/<run_id>/alive/<node>, cpf/<run_id>/alive/master   liveliness tokens
-  cpf/<run_id>/node/<node>/setup    master -> node  JSON: instances, FMUs (base64), plan
+  cpf/<run_id>/node/<node>/join     node's queryable: its Diffie-Hellman public value
+  cpf/<run_id>/node/<node>/setup    master -> node  JSON: instances, FMUs (base64), plan, and the
+                                                    run key sealed for that public value
   cpf/<run_id>/node/<node>/ready    node -> master  empty: FMUs initialised, ports joined
   cpf/<run_id>/node/<node>/cmd      master -> node  <q step (-1: stop)
   cpf/<run_id>/node/<node>/reply    node -> master  <qq step, status, then row doubles or
                                                     (status 1) a UTF-8 error message
+  cpf/<run_id>/node/<node>/left     node -> master  JSON: what the node dropped (after stop)
   cpf/<run_id>/sig/<instance>/<state|through>  node -> nodes  <q step, then doubles: outputs of
         an instance that feed instances on other nodes (RemoteGroup)
+Every sample but the join reply carries the tag of network/auth.py under the run's key, which
+only the master and the nodes it set up hold; a sample that fails it, or repeats a step, is
+dropped and counted (summary.json "intrusions"). Liveliness tokens carry no tag: a stranger can
+stop a run (by faking a node's arrival or departure), not change its numbers.
 The nodes are Zenoh clients of the master's (peer) session, which routes node-to-node samples
 for them (peers would not route for each other with gossip off).
 One exchange per node and communication step, not one per variable.  Commands run up to a
@@ -38,7 +45,9 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 import zenoh
 
-from network.emulator import Emulator, MessageRecord
+from network.auth import Intrusions, RunKey, seal
+from network.emulator import Emulator
+from network.wire import MessageRecord
 from network.schedule import NetworkPlan
 from network.zenoh_config import free_tcp_port, loopback_endpoint, session_config
 
@@ -190,23 +199,38 @@ class _NodeLink:
     """Publishers to one node; its replies land in the master's event queue.
 
     Callbacks (not polling) so that waiting costs no CPU: with 2 cores, four processes
-    that poll slow each other down.  They are undeclared in close(), always."""
+    that poll slow each other down.  They are undeclared in close(), always.  What the node
+    sends is checked against the run key there; what fails is dropped and counted."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, name: str, events: queue.SimpleQueue):
+    def __init__(self, session: zenoh.Session, run_id: str, name: str, events: queue.SimpleQueue,
+                 run_key: RunKey, intrusions: Intrusions):
         self.name = name
-        self.cmd = session.declare_publisher(key(run_id, "node", name, "cmd"),
-                                             congestion_control=zenoh.CongestionControl.BLOCK)
-        self.setup = session.declare_publisher(key(run_id, "node", name, "setup"),
-                                               congestion_control=zenoh.CongestionControl.BLOCK)
-        self.reply = session.declare_subscriber(
-            key(run_id, "node", name, "reply"),
-            lambda sample: events.put(("reply", name, sample.payload.to_bytes())))
-        self.ready = session.declare_subscriber(
-            key(run_id, "node", name, "ready"),
-            lambda sample: events.put(("ready", name, sample.payload.to_bytes())))
+        self.cmd_key, self.setup_key = key(run_id, "node", name, "cmd"), key(run_id, "node", name, "setup")
+        self.join_key = key(run_id, "node", name, "join")
+        self.sign_cmd = run_key.signer(self.cmd_key)
+        self.cmd = session.declare_publisher(self.cmd_key, congestion_control=zenoh.CongestionControl.BLOCK)
+        self.setup = session.declare_publisher(self.setup_key, congestion_control=zenoh.CongestionControl.BLOCK)
+        self.subs = [session.declare_subscriber(key(run_id, "node", name, kind),
+                                                self._checked(kind, run_key.verifier(key(run_id, "node", name, kind)),
+                                                              intrusions, events))
+                     for kind in ("reply", "ready", "left")]
+
+    def _checked(self, kind: str, verify, intrusions: Intrusions, events: queue.SimpleQueue):
+
+        def on_sample(sample) -> None:
+            data = sample.payload.to_bytes()
+            if verify(data, sample.attachment):
+                events.put((kind, self.name, data))
+            else:
+                intrusions.drop(str(sample.key_expr), f"a {kind} that is not from node '{self.name}' of the run")
+        return on_sample
+
+    def put_cmd(self, step: int) -> None:
+        payload = CMD.pack(step)
+        self.cmd.put(payload, attachment=self.sign_cmd(payload))
 
     def close(self) -> None:
-        undeclare_all((self.cmd, self.setup, self.reply, self.ready))
+        undeclare_all((self.cmd, self.setup, *self.subs))
 
 
 class DistributedMaster:
@@ -234,9 +258,11 @@ class DistributedMaster:
         self._procs: list[subprocess.Popen] = []
         self._events: queue.SimpleQueue = queue.SimpleQueue()
         self._parts = split_system(system, self.placement)   # bad placement: before any session
+        self.key, self.intrusions = RunKey.fresh(), Intrusions()   # handed to the nodes that join
         self.session, self.endpoint = _master_session(options)
         try:
-            self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record)
+            self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record, key=self.key,
+                                     intrusions=self.intrusions)
         except BaseException:
             self.session.close()
             raise
@@ -260,7 +286,7 @@ class DistributedMaster:
             handler=lambda sample: events.put(("gone" if sample.kind == zenoh.SampleKind.DELETE else "alive",
                                                str(sample.key_expr).rsplit("/", 1)[-1], b"")))
         self._token = session.liveliness().declare_token(key(run_id, "alive", "master"))
-        self._links = {n: _NodeLink(session, run_id, n, events) for n in self.placement}
+        self._links = {n: _NodeLink(session, run_id, n, events, self.key, self.intrusions) for n in self.placement}
 
     def describe(self) -> Mapping[str, object]:
         return {"instances": self.placement, "window": self.window}
@@ -288,6 +314,11 @@ class DistributedMaster:
             return None
         if kind == "alive":
             self._alive.add(name)
+        elif kind == "left":   # what the node dropped, reported as it stops
+            try:
+                self.intrusions.merge(json.loads(payload)["keys"])
+            except (ValueError, KeyError, TypeError):
+                pass
         elif kind == "gone":
             self._alive.discard(name)
             if name in self._links and not self._closing:
@@ -310,7 +341,8 @@ class DistributedMaster:
         for name, link in self._links.items():
             part = self._parts[name]
             used = {self._wire_names[Path(s.fmu).resolve()] for s in part.instances}
-            link.setup.put(json.dumps({
+            setup = json.dumps({
+                "join": seal(self.key, self._node_public(link, deadline)),
                 "system": system_to_json(part, self._wire_names), "fmus": {f: blobs[f] for f in used},
                 "step": self.grid.step, "n_steps": self.grid.n_steps, "stop_time": self.grid.stop_time,
                 "nodes": list(self.plan.nodes), "sources": {p.node: list(self.plan.in_sources(p.node))
@@ -318,7 +350,8 @@ class DistributedMaster:
                 "freshness_steps": self.freshness_steps, "step_timeout": self.options.step_timeout,
                 "send": {p.node: [self.plan.send_schedule(p.node).period_steps,
                                   self.plan.send_schedule(p.node).offset_steps] for p in part.publications},
-            }).encode())
+            }).encode()
+            link.setup.put(setup, attachment=self.key.tag(link.setup_key, setup))
         ready: set[str] = set()
         while ready != set(self._links):
             if self._stop_requested:
@@ -332,6 +365,18 @@ class DistributedMaster:
             if time.monotonic() > deadline:
                 raise NodeFailure(f"node(s) {', '.join(sorted(set(self._links) - ready))} not ready "
                                   f"within {self.options.join_timeout} s")
+
+    def _node_public(self, link: _NodeLink, deadline: float) -> bytes:
+        """The node's key-exchange value, from its queryable; two different answers mean a
+        second session claims the node's name."""
+        replies = self.session.get(link.join_key, target=zenoh.QueryTarget.ALL,
+                                   consolidation=zenoh.ConsolidationMode.NONE,
+                                   timeout=max(0.5, min(10.0, deadline - time.monotonic())))
+        values = {r.ok.payload.to_bytes() for r in replies if r.ok is not None}
+        if len(values) != 1:
+            raise NodeFailure(f"node '{link.name}' of run '{self.run_id}': {len(values)} sessions answered "
+                              "its join query (one expected; another session may be claiming its name)")
+        return values.pop()
 
     def run(self) -> int:
         progress = None
@@ -369,7 +414,7 @@ class DistributedMaster:
             self.emulator.pump()   # before commanding: the nodes find the newest watermark
             while issued <= n and issued < done + window:
                 for link in self._links.values():
-                    link.cmd.put(CMD.pack(issued))
+                    link.put_cmd(issued)
                 rows[issued] = [issued * h] + [0.0] * (width - 1)
                 pending[issued] = set(self._links)
                 issued += 1
@@ -381,6 +426,10 @@ class DistributedMaster:
                 continue
             _, name, data = event
             step, status = REPLY_HEAD.unpack_from(data)
+            if step < expect[name]:   # signed, so a copy of an answer already counted
+                self.intrusions.drop(key(self.run_id, "node", name, "reply"),
+                                     f"step {step} again after step {expect[name] - 1} (a replay)")
+                continue
             if status != 0:
                 raise NodeFailure(f"node '{name}' failed at t = {step * h:.6g} s: "
                                   f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
@@ -412,7 +461,7 @@ class DistributedMaster:
         try:
             for link in self._links.values():
                 try:
-                    link.cmd.put(CMD.pack(STOP))
+                    link.put_cmd(STOP)
                 except Exception:
                     pass
             deadline = time.monotonic() + grace

@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping, Protocol, runtime_checkable
 
+from network.auth import Intrusions
 from network.inprocess import InProcessNetwork
 
 from .master import Master, MasterOptions
@@ -23,6 +24,7 @@ class Driver(Protocol):
     endpoint: str         # Zenoh endpoint where the run can be watched (cpf monitor)
     steps_done: int       # completed macro steps (doSteps), up to date after run() raised
     last_exchanged: int   # last step whose values went to the network (-1: none)
+    intrusions: Intrusions   # samples refused: not signed with the run key (network/auth.py)
 
     def describe(self) -> Mapping[str, object]:
         """What run.json says about where the run happens, besides the endpoint."""
@@ -58,6 +60,10 @@ class InProcessDriver:
     @property
     def endpoint(self) -> str:
         return self.network.endpoint
+
+    @property
+    def intrusions(self) -> Intrusions:
+        return self.network.intrusions
 
     @property
     def steps_done(self) -> int:

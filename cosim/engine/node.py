@@ -20,7 +20,8 @@ from typing import Mapping, Sequence
 
 import zenoh
 
-from network.emulator import Port
+from network.auth import Intrusions, JoinSecret, RunKey
+from network.port import Port
 from network.schedule import SendSchedule
 from network.zenoh_config import session_config
 
@@ -68,31 +69,44 @@ def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
 
 class _Signals:
     """Outputs crossing between nodes, node to node through the master's session (the nodes
-    are its Zenoh clients); a fetch waits for its step."""
+    are its Zenoh clients); a fetch waits for its step.  Signed with the run key; what fails,
+    or repeats a step already fetched, is dropped and counted."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float):
+    def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float,
+                 run_key: RunKey, intrusions: Intrusions):
         self.timeout = timeout
         self._got: dict[tuple[RemoteGroup, int], tuple[float, ...]] = {}
+        self._fetched: dict[RemoteGroup, int] = {g: -1 for g in system.imports}
         self._arrived = threading.Condition()
         self._abort: str | None = None
+        self._intrusions = intrusions
         self._entities = []
+        self._signers = {g: run_key.signer(signal_key(run_id, g)) for g in system.exports}
         for group in system.exports:
             self._entities.append(session.declare_publisher(
                 signal_key(run_id, group), congestion_control=zenoh.CongestionControl.BLOCK))
         self._pubs = dict(zip(system.exports, self._entities))
         for group in system.imports:
             self._entities.append(session.declare_subscriber(
-                signal_key(run_id, group), lambda sample, g=group: self._arrive(g, sample)))
+                signal_key(run_id, group),
+                lambda sample, g=group, v=run_key.verifier(signal_key(run_id, group)): self._arrive(g, v, sample)))
 
-    def _arrive(self, group: RemoteGroup, sample) -> None:
+    def _arrive(self, group: RemoteGroup, verify, sample) -> None:
         data = sample.payload.to_bytes()
+        if not verify(data, sample.attachment):
+            self._intrusions.drop(str(sample.key_expr), "missing or wrong tag")
+            return
         (step,) = CMD.unpack_from(data)
         with self._arrived:
+            if step <= self._fetched[group]:
+                self._intrusions.drop(str(sample.key_expr), f"step {step} again (a replay)")
+                return
             self._got[group, step] = struct.unpack_from(f"<{len(group.variables)}d", data, CMD.size)
             self._arrived.notify_all()
 
     def export(self, step: int, group: RemoteGroup, values) -> None:
-        self._pubs[group].put(CMD.pack(step) + struct.pack(f"<{len(values)}d", *values))
+        payload = CMD.pack(step) + struct.pack(f"<{len(values)}d", *values)
+        self._pubs[group].put(payload, attachment=self._signers[group](payload))
 
     def fetch(self, step: int, group: RemoteGroup):
         with self._arrived:
@@ -101,6 +115,7 @@ class _Signals:
                                    f"from the node hosting it within {self.timeout} s")
             if self._abort:
                 raise RuntimeError(f"waiting for {group.instance} outputs of step {step}: {self._abort}")
+            self._fetched[group] = max(self._fetched[group], step)
             return self._got.pop((group, step))
 
     def abort(self, reason: str) -> None:
@@ -153,6 +168,57 @@ def _client_config(options: NodeOptions) -> zenoh.Config:
     return config
 
 
+class _Guard:
+    """The node's end of the run key (network/auth.py): it answers the master's join query
+    with its key-exchange value, opens the run key from the first set-up sealed for it,
+    then lets through only the master's signed commands, each step once, and signs what
+    the node sends.  Called from Zenoh callbacks."""
+
+    def __init__(self, base: str):
+        self.base = base
+        self.secret = JoinSecret()
+        self.key: RunKey | None = None
+        self.intrusions = Intrusions()
+        self._check_cmd = None
+        self._last_cmd = -1
+
+    def answer(self, query) -> None:
+        query.reply(self.base + "/join", self.secret.public)
+
+    def setup(self, sample) -> bytes | None:
+        """The set-up payload if it is the first one sealed for this node, else None."""
+        data, where = sample.payload.to_bytes(), self.base + "/setup"
+        if self.key is not None:
+            self.intrusions.drop(where, "a second set-up")
+            return None
+        try:
+            run_key = self.secret.open(json.loads(data)["join"])
+        except (ValueError, KeyError, TypeError):
+            run_key = None
+        if run_key is None or not run_key.check(where, data, sample.attachment):
+            self.intrusions.drop(where, "a set-up not sealed for this node")
+            return None
+        self._check_cmd, self.key = run_key.verifier(self.base + "/cmd"), run_key
+        return data
+
+    def command(self, sample) -> bytes | None:
+        """A command of the master's, or None (unsigned, or a step already commanded)."""
+        data, where = sample.payload.to_bytes(), self.base + "/cmd"
+        if self._check_cmd is None or not self._check_cmd(data, sample.attachment):
+            self.intrusions.drop(where, "missing or wrong tag")
+            return None
+        (k,) = CMD.unpack(data)
+        if k != STOP and k <= self._last_cmd:
+            self.intrusions.drop(where, f"step {k} again (a replay)")
+            return None
+        self._last_cmd = max(self._last_cmd, k)
+        return data
+
+    def tag(self, kind: str, payload: bytes) -> bytes:
+        assert self.key is not None
+        return self.key.tag(f"{self.base}/{kind}", payload)
+
+
 def serve(options: NodeOptions) -> int:
     """Run one node until the master stops it; returns a process exit code."""
     connect, run_id, name, build_dir, wait = (options.connect, options.run_id, options.name, options.build_dir,
@@ -166,11 +232,14 @@ def serve(options: NodeOptions) -> int:
     events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload) from Zenoh callbacks
     with session:
         base = key(run_id, "node", name)
+        guard = _Guard(base)
         # Callbacks into one queue: the node sleeps in queue.get until the master speaks or
         # leaves (no polling: nodes share the cores with the master).  Undeclared in finally.
-        setup_sub = session.declare_subscriber(base + "/setup",
-                                               lambda s: events.put(("setup", s.payload.to_bytes())))
-        cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: events.put(("cmd", s.payload.to_bytes())))
+        join = session.declare_queryable(base + "/join", guard.answer)
+        setup_sub = session.declare_subscriber(
+            base + "/setup", lambda s: (data := guard.setup(s)) is not None and events.put(("setup", data)))
+        cmd_sub = session.declare_subscriber(
+            base + "/cmd", lambda s: (data := guard.command(s)) is not None and events.put(("cmd", data)))
         reply = session.declare_publisher(base + "/reply", congestion_control=zenoh.CongestionControl.BLOCK)
         ready = session.declare_publisher(base + "/ready", congestion_control=zenoh.CongestionControl.BLOCK)
         signals = None
@@ -211,38 +280,44 @@ def serve(options: NodeOptions) -> int:
                 system = _system(spec["system"], fmus)
                 for node, sources in spec["sources"].items():
                     port = Port(session, run_id, node, sources, spec["freshness_steps"],
-                                SendSchedule(*spec["send"][node]))
+                                SendSchedule(*spec["send"][node]), key=guard.key, intrusions=guard.intrusions)
                     ports[node] = port
                     port.handshake(timeout=wait)
                 grid = StepGrid(spec["step"], spec["n_steps"])   # the master's grid, as built once there
                 master_options = MasterOptions(step=grid.step, stop_time=spec["stop_time"],
                                                extract_dir=Path(build_dir) / "extracted", progress=False)
                 if system.exports or system.imports:
-                    signals = _Signals(session, run_id, system, spec["step_timeout"])
+                    signals = _Signals(session, run_id, system, spec["step_timeout"], guard.key, guard.intrusions)
                 master = Master(system, master_options, _Ports(ports, spec["step_timeout"]), _LastRow(), signals=signals)
                 master.setup()
             except Exception as exc:
-                ready.put(f"{type(exc).__name__}: {exc}".encode())
+                failure = f"{type(exc).__name__}: {exc}".encode()
+                ready.put(failure, attachment=guard.tag("ready", failure))
                 say(f"set-up failed: {exc}")
                 return 1
-            ready.put(b"")
+            ready.put(b"", attachment=guard.tag("ready", b""))
             while True:
                 payload = next_event(("cmd",), "command")
                 if payload is None:
                     return 3
                 (k,) = CMD.unpack(payload)
-                if k == STOP:
+                if k == STOP:   # say what was dropped here (summary.json counts it)
+                    report = json.dumps(guard.intrusions.to_json()).encode()
+                    session.put(base + "/left", report, attachment=guard.tag("left", report),
+                                congestion_control=zenoh.CongestionControl.BLOCK)
                     return 0
                 try:
                     if not 0 <= k <= grid.n_steps:
                         raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
                     master.step_once(k)
                 except Exception as exc:  # the FMU's error, with its name, time and log
-                    reply.put(REPLY_HEAD.pack(k, 1) + str(exc).encode())
+                    failure = REPLY_HEAD.pack(k, 1) + str(exc).encode()
+                    reply.put(failure, attachment=guard.tag("reply", failure))
                     say(f"failed at step {k}: {exc}")
                     return 1
                 row = master.recorder.row
-                reply.put(REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:]))
+                answer = REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:])
+                reply.put(answer, attachment=guard.tag("reply", answer))
         finally:
             if master is not None:
                 master.close()
@@ -250,4 +325,4 @@ def serve(options: NodeOptions) -> int:
                 signals.close()
             for port in ports.values():
                 port.close()
-            undeclare_all((token, master_alive, setup_sub, cmd_sub, reply, ready))
+            undeclare_all((token, master_alive, setup_sub, cmd_sub, join, reply, ready))
