@@ -120,8 +120,8 @@ class Intrusions:
             self._keys[key_expr] += 1
             first = self._keys[key_expr] == 1
         if first:
-            self._say(f"cpf: dropped a sample on {key_expr}: {why} (not from a participant of the run; "
-                      "further ones on this key are counted in summary.json)")
+            self._say(f"cpf: dropped a sample on {key_expr}: {why} (further ones on this key are "
+                      "only counted, in summary.json)")
 
     def merge(self, keys: Mapping[str, int]) -> None:
         """Add counts reported by another participant (a node)."""

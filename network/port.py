@@ -105,6 +105,8 @@ class Port:
         while (ack := self._ack_sub.try_recv()) is not None:
             if self._key.check(self._ack_key, ack.payload.to_bytes(), ack.attachment):
                 self._ready = True
+                # Nobody reads acks any more: a stranger's must not fill the channel.
+                self._entities.drop(self._ack_sub)
                 return True
             self.intrusions.drop(self._ack_key, "an ack that is not from the run's emulator")
         now = time.monotonic()

@@ -117,6 +117,11 @@ class Entities:
         self._items.append(entity)
         return entity
 
+    def drop(self, entity: Any) -> None:
+        """Undeclare one entity now (it is not undeclared again by close)."""
+        self._items.remove(entity)
+        entity.undeclare()
+
     def close(self) -> None:
         items, self._items = self._items, []
         for entity in reversed(items):

@@ -519,3 +519,85 @@ def test_cosim_equals_the_reference_with_loss_jitter_periods_and_freshness(cpf, 
            for t, src, dst, _, status, w in rows]
     assert got == expect
     assert {"dropped", "delivered"} <= {e[3] for e in expect}
+
+
+# --- strangers on the endpoint -----------------------------------------------------------
+
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
+def test_a_stranger_forging_and_replaying_changes_nothing_and_is_counted(sessions: str) -> None:
+    """A foreign session on the emulator's endpoint forges gamma (tx and rx), a watermark
+    far ahead and handshakes every step, and replays every genuine sample it sees: the
+    deliveries and records are those of the undisturbed run, and every forgery is counted."""
+    from tests.stranger import Stranger, forged_samples
+
+    plan = paper_plan(0.5)
+    values = random_values(5, STEPS)
+    clean: list[MessageRecord] = []
+    with InProcessNetwork(run_id(), plan, clean.append, timeout=5.0, sessions=sessions) as net:
+        seen_clean = run_lockstep(net, values, STEPS)
+        net.drain(STEPS - 1)
+    records: list[MessageRecord] = []
+    rid = run_id()
+    with InProcessNetwork(rid, plan, records.append, timeout=5.0, sessions=sessions) as net:
+        stranger = Stranger(net.endpoint, rid)
+        try:
+            seen: set[Delivery] = set()
+            for k in range(STEPS):
+                for item in forged_samples(rid, k):
+                    stranger.put(*item)
+                seen |= run_lockstep_step(net, values, k)
+                stranger.replay_seen()
+            net.drain(STEPS - 1)
+            # Every forgery reaches the emulator's session (the ports on it in "shared") in the
+            # order sent; wait until the last round is counted (the deadline only guards a hang).
+            tx_key = f"cpf/{rid}/net/tx/intruder"
+            deadline = time.monotonic() + 10.0
+            while net.intrusions.keys.get(tx_key, 0) < STEPS and time.monotonic() < deadline:
+                net.emulator.pump()
+                for port in net.ports.values():
+                    port.receive(STEPS - 1)
+                time.sleep(0.01)
+        finally:
+            stranger.stop()
+    assert seen == seen_clean and records == clean
+    keys = net.intrusions.keys
+    base = f"cpf/{rid}/net"
+    assert keys[f"{base}/tx/intruder"] == STEPS and keys[f"{base}/hello/auv2"] == STEPS
+    assert keys[f"{base}/tx/auv2"] >= 2 * STEPS          # + the replays of auv2's genuine messages
+    assert stranger.replayed > STEPS
+    if sessions == "shared":   # the ports are on the session the stranger reached
+        assert keys[f"{base}/rx/auv2/auv1"] >= STEPS and keys[f"{base}/clock"] >= STEPS
+        assert f"{base}/ack/auv2" not in keys   # nobody listens for acks after the handshake
+    assert net.intrusions.dropped == sum(keys.values()) and set(keys) <= {
+        f"{base}/{k}" for k in ("tx/intruder", "tx/auv1", "tx/auv2", "tx/auv3", "hello/auv2", "ack/auv2",
+                                "clock", "rx/auv1/auv2", "rx/auv2/auv1", "rx/auv2/auv3", "rx/auv3/auv2")}
+
+
+def run_lockstep_step(net: InProcessNetwork, values: dict[str, list[float]], k: int) -> set[Delivery]:
+    """One exchange of run_lockstep."""
+    seen: set[Delivery] = set()
+    out = net.exchange(k, {name: values[name][k] for name in NODES})
+    for dst, got in out.items():
+        for src, (value, send_step) in got.items():
+            assert struct.pack("<d", value) == struct.pack("<d", values[src][send_step])
+            seen.add((src, dst, send_step, k))
+    return seen
+
+
+def test_run_keys_tag_and_seal() -> None:
+    from network.auth import JoinSecret, RunKey, seal
+
+    key = RunKey.fresh()
+    tag = key.tag("cpf/r/net/tx/a", b"payload")
+    assert len(tag) == 16 and key.check("cpf/r/net/tx/a", b"payload", zenoh.ZBytes(tag))
+    assert not key.check("cpf/r/net/tx/b", b"payload", zenoh.ZBytes(tag))      # another key expression
+    assert not key.check("cpf/r/net/tx/a", b"payloaD", zenoh.ZBytes(tag))      # another payload
+    assert not key.check("cpf/r/net/tx/a", b"payload", None)
+    assert not RunKey.fresh().check("cpf/r/net/tx/a", b"payload", zenoh.ZBytes(tag))   # another run
+    node = JoinSecret()
+    sealed = seal(key, node.public)
+    assert node.open(sealed).secret == key.secret
+    assert JoinSecret().open(sealed).secret != key.secret   # only the node it was sealed for
+    assert key.secret.hex() not in json.dumps(sealed) + repr(key)
+    with pytest.raises(ValueError):
+        seal(key, (1).to_bytes(256, "big"))   # a degenerate public value

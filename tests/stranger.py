@@ -1,0 +1,105 @@
+"""A foreign Zenoh session on a running run's endpoint: it forges samples on the run's key
+space and replays every genuine sample it sees (tag and all).  Used by tests/test_strangers.py
+and tests/test_network_zenoh.py."""
+from __future__ import annotations
+
+import json
+import os
+import struct
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+from network.zenoh_config import session_config
+
+TX, RX, CLOCK, CMD, REPLY_HEAD = (struct.Struct(f) for f in ("<qd", "<qqd", "<q", "<q", "<qq"))
+FORGED_GAMMA = 1.0e6
+
+
+def forged_samples(run_id: str, k: int, victim: str = "auv2", source: str = "auv1",
+                   node: str = "node1") -> list[tuple[str, bytes, bytes | None]]:
+    """(key, payload, attachment) of one round of forgeries at step k: gamma for the
+    coordination laws, a watermark far ahead, handshakes, commands, replies, a set-up."""
+    base = f"cpf/{run_id}"
+    fake_tag = os.urandom(16)
+    return [
+        (f"{base}/net/tx/{victim}", TX.pack(k, FORGED_GAMMA), None),
+        (f"{base}/net/tx/{victim}", TX.pack(k + 1, FORGED_GAMMA), fake_tag),
+        (f"{base}/net/tx/intruder", TX.pack(k, FORGED_GAMMA), None),
+        (f"{base}/net/rx/{victim}/{source}", RX.pack(k, k, FORGED_GAMMA), fake_tag),
+        (f"{base}/net/clock", CLOCK.pack(10**9), None),
+        (f"{base}/net/hello/{victim}", b"", None),
+        (f"{base}/net/ack/{victim}", b"", fake_tag),
+        (f"{base}/node/{node}/cmd", CMD.pack(k + 5), fake_tag),
+        (f"{base}/node/{node}/reply", REPLY_HEAD.pack(k, 1) + b"forged failure", None),
+        (f"{base}/node/{node}/ready", b"forged set-up failure", None),
+        (f"{base}/node/{node}/setup", json.dumps({"join": {"public": os.urandom(256).hex(),
+                                                           "key": os.urandom(32).hex()}}).encode(), None),
+        (f"{base}/sig/auv3_vehicle/state", CMD.pack(k) + struct.pack("<d", FORGED_GAMMA), fake_tag),
+    ]
+
+
+class Stranger:
+    """Forges and replays on `cpf/<run_id>/**` from its own session until stop()."""
+
+    def __init__(self, endpoint: str, run_id: str, mode: str = "peer", replay: bool = True,
+                 period: float = 0.002):
+        self.run_id, self.period, self.replay = run_id, period, replay
+        self.session = zenoh.open(session_config(mode, connect=[endpoint]))
+        self.sub = self.session.declare_subscriber(f"cpf/{run_id}/**", zenoh.handlers.FifoChannel(1 << 16))
+        self.forged = 0
+        self.replayed = 0
+        self._seen: set[tuple[str, bytes, bytes | None]] = set()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    def start(self) -> Stranger:
+        self._thread.start()
+        return self
+
+    def put(self, key: str, payload: bytes, attachment: bytes | None) -> None:
+        self._seen.add((key, payload, attachment))   # our own samples come back: never replay them
+        self.session.put(key, payload, attachment=attachment)
+
+    def replay_seen(self) -> None:
+        """Republish, once, every sample seen so far that we did not send."""
+        while (sample := self.sub.try_recv()) is not None:
+            att = sample.attachment
+            item = (str(sample.key_expr), sample.payload.to_bytes(), None if att is None else att.to_bytes())
+            if item not in self._seen:
+                self.put(*item)
+                self.replayed += 1
+
+    def _loop(self) -> None:
+        k = 0
+        while not self._stop.is_set():
+            for item in forged_samples(self.run_id, k):
+                self.put(*item)
+                self.forged += 1
+            if self.replay:
+                self.replay_seen()
+            k += 1
+            time.sleep(self.period)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=10)
+        self.sub.undeclare()
+        self.session.close()
+
+
+def wait_for_run(out: Path, timeout: float = 300.0) -> dict:
+    """run.json of a run being started, once it names its Zenoh endpoint."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            meta = json.loads((out / "run.json").read_text())
+            if "zenoh_endpoint" in meta:
+                return meta
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.01)
+    raise TimeoutError(f"no run.json with an endpoint in {out}")
