@@ -550,9 +550,9 @@ def test_a_stranger_forging_and_replaying_changes_nothing_and_is_counted(session
             net.drain(STEPS - 1)
             # Every forgery reaches the emulator's session (the ports on it in "shared") in the
             # order sent; wait until the last round is counted (the deadline only guards a hang).
-            tx_key = f"cpf/{rid}/net/tx/intruder"
+            last = (f"cpf/{rid}/net/tx/intruder", f"cpf/{rid}/net/hello/auv2")
             deadline = time.monotonic() + 10.0
-            while net.intrusions.keys.get(tx_key, 0) < STEPS and time.monotonic() < deadline:
+            while min(net.intrusions.keys.get(k, 0) for k in last) < STEPS and time.monotonic() < deadline:
                 net.emulator.pump()
                 for port in net.ports.values():
                     port.receive(STEPS - 1)
