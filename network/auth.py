@@ -2,9 +2,10 @@
 
 Zenoh does not say who published a sample: ``Sample.source_info`` is None unless the
 publisher sets it, and then it holds whatever the publisher chose (eclipse-zenoh 1.10.2),
-so it proves nothing.  Instead every sample of a run carries, as its attachment, a tag:
-keyed BLAKE2b (16 bytes) of its key expression and payload under a random 32-byte secret
-of the run (:class:`RunKey`).  Whoever built the run holds the secret (the in-process
+so it proves nothing.  Instead every payload of a run ends with a tag: keyed BLAKE2b
+(16 bytes) of its key expression and payload under a random 32-byte secret of the run
+(:class:`RunKey`).  In the payload, not in a Zenoh attachment: an attachment costs about
+0.35 us more per sample and hop in zenoh-python 1.10.2 (measured).  Whoever built the run holds the secret (the in-process
 network shares it with its ports directly; a distributed master hands it to each node
 that joins, sealed by a Diffie-Hellman exchange, :func:`seal` / :class:`JoinSecret`, so
 a listener on the key space never sees it).  A sample without a valid tag is dropped and
@@ -45,7 +46,7 @@ _DH_EXPONENT_BITS = 256   # 128-bit security against the 2048-bit group's discre
 
 
 class RunKey:
-    """The secret of one run; makes signers and verifiers for key expressions."""
+    """The secret of one run; makes signers and openers for key expressions."""
 
     __slots__ = ("_secret",)
 
@@ -71,34 +72,33 @@ class RunKey:
         return state
 
     def signer(self, key_expr: str) -> Callable[[bytes], bytes]:
-        """payload -> its tag on ``key_expr``."""
+        """payload -> payload followed by its tag on ``key_expr`` (what is put)."""
         base = self._state(key_expr)
 
         def sign(payload: bytes) -> bytes:
             state = base.copy()
             state.update(payload)
-            return state.digest()
+            return payload + state.digest()
 
         return sign
 
-    def verifier(self, key_expr: str) -> Callable[[bytes, object], bool]:
-        """(payload, attachment ZBytes or None) -> True iff the attachment is its tag."""
+    def opener(self, key_expr: str) -> Callable[[bytes], bytes | None]:
+        """a received sample's bytes -> its payload if the tag is right, else None."""
         base = self._state(key_expr)
 
-        def verify(payload: bytes, attachment) -> bool:
-            if attachment is None:
-                return False
+        def open_(data: bytes) -> bytes | None:
+            payload = data[:-TAG_BYTES]
             state = base.copy()
             state.update(payload)
-            return compare_digest(state.digest(), attachment.to_bytes())
+            return payload if len(data) >= TAG_BYTES and compare_digest(state.digest(), data[-TAG_BYTES:]) else None
 
-        return verify
+        return open_
 
-    def tag(self, key_expr: str, payload: bytes) -> bytes:
+    def sign(self, key_expr: str, payload: bytes) -> bytes:
         return self.signer(key_expr)(payload)
 
-    def check(self, key_expr: str, payload: bytes, attachment) -> bool:
-        return self.verifier(key_expr)(payload, attachment)
+    def open(self, key_expr: str, data: bytes) -> bytes | None:
+        return self.opener(key_expr)(data)
 
 
 def _say(text: str) -> None:

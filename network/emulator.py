@@ -124,9 +124,9 @@ class Emulator:
 
     def _declare(self, session: zenoh.Session, run_id: str, plan: NetworkPlan) -> None:
         key = self._key
-        # tx key string -> (src, index, send schedule, outgoing links, tx verifier):
+        # tx key string -> (src, index, send schedule, outgoing links, tx opener):
         # no parsing and no lookups by name in the loop.
-        self._routes: dict[str, tuple[str, int, SendSchedule, tuple[_Out, ...], Callable[..., bool]]] = {}
+        self._routes: dict[str, tuple[str, int, SendSchedule, tuple[_Out, ...], Callable[..., bytes | None]]] = {}
         for index, src in enumerate(self._senders):
             outs = []
             for link in plan.out_links(src):
@@ -134,7 +134,7 @@ class Emulator:
                 pub = self._entities.add(publisher(session, rx))
                 outs.append((link.dst, plan.decider(src, link.dst), pub.put, key.signer(rx)))
             tx = key_tx(run_id, src)
-            self._routes[tx] = (src, index, self._send[src], tuple(outs), key.verifier(tx))
+            self._routes[tx] = (src, index, self._send[src], tuple(outs), key.opener(tx))
         self._clock = self._entities.add(publisher(session, key_clock(run_id)))
         self._sign_clock = key.signer(key_clock(run_id))
         # Declared before the hello subscriber: see the module docstring.
@@ -158,13 +158,12 @@ class Emulator:
             hello = str(sample.key_expr)
             name = hello.rsplit("/", 1)[-1]
             known = key_tx(self._run_id, name) in self._routes
-            if not known or not self._key.check(hello, sample.payload.to_bytes(), sample.attachment):
+            if not known or self._key.open(hello, sample.payload.to_bytes()) is None:
                 self.intrusions.drop(hello, "a hello that is not from a port of the run")
                 continue
             self._hellos.add(name)
             ack = key_ack(self._run_id, name)
-            self._session.put(ack, b"", congestion_control=zenoh.CongestionControl.BLOCK,
-                              attachment=self._key.tag(ack, b""))
+            self._session.put(ack, self._key.sign(ack, b""), congestion_control=zenoh.CongestionControl.BLOCK)
         return frozenset(self._hellos)
 
     def await_ports(self, names: Iterable[str], timeout: float = 10.0) -> None:
@@ -188,13 +187,13 @@ class Emulator:
         got = False
         while (sample := recv()) is not None:
             key = str(sample.key_expr)
-            payload = sample.payload.to_bytes()
             route = routes.get(key)
             if route is None:
                 self.intrusions.drop(key, "no sender of the run publishes there")
                 continue
-            src, index, send, outs, verify = route
-            if not verify(payload, sample.attachment):
+            src, index, send, outs, open_ = route
+            payload = open_(sample.payload.to_bytes())
+            if payload is None or len(payload) != TX.size:
                 self.intrusions.drop(key, "missing or wrong tag")
                 continue
             send_step, value = TX.unpack(payload)
@@ -215,8 +214,7 @@ class Emulator:
                 if deliver is None:
                     held.append((send_step, index, MessageRecord(send_step, src, dst, value, False, None)))
                 else:
-                    rx = RX.pack(send_step, deliver, value)
-                    put(rx, attachment=sign(rx))
+                    put(sign(RX.pack(send_step, deliver, value)))
                     held.append((send_step, index, MessageRecord(send_step, src, dst, value, True, deliver)))
             got = True
         if got:
@@ -225,8 +223,7 @@ class Emulator:
             self._release(done)
         if self._published is None or self._watermark > self._published:
             # Published after the rx samples it covers: same link, so it arrives after them.
-            clock = CLOCK.pack(self._watermark)
-            self._clock.put(clock, attachment=self._sign_clock(clock))
+            self._clock.put(self._sign_clock(CLOCK.pack(self._watermark)))
             self._published = self._watermark
 
     def _release(self, done: int | None) -> None:

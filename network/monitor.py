@@ -13,6 +13,7 @@ from typing import Callable, TextIO
 
 import zenoh
 
+from .auth import TAG_BYTES
 from .wire import CLOCK, RX
 from .zenoh_config import peer_config
 
@@ -55,15 +56,15 @@ def watch(endpoint: str, run_id: str, *, idle: float = 5.0, duration: float | No
                     key = str(sample.key_expr)[len(prefix):]
                     parts = key.split("/")
                     data = sample.payload.to_bytes()
-                    if parts[0] == "rx" and len(parts) == 3 and len(data) == RX.size:
-                        send, deliver, value = RX.unpack(data)
+                    if parts[0] == "rx" and len(parts) == 3 and len(data) == RX.size + TAG_BYTES:
+                        send, deliver, value = RX.unpack_from(data)   # the run's tag follows
                         link = (parts[2], parts[1])
                         traffic.delivered[link] += 1
                         traffic.last_value[link] = (send, value)
                         if raw:
                             write(f"{link[0]} -> {link[1]}  sent step {send}  due step {deliver}  gamma {value!r}")
-                    elif parts[0] == "clock" and len(data) == CLOCK.size:
-                        traffic.watermark = max(traffic.watermark, CLOCK.unpack(data)[0])
+                    elif parts[0] == "clock" and len(data) == CLOCK.size + TAG_BYTES:
+                        traffic.watermark = max(traffic.watermark, CLOCK.unpack_from(data)[0])
                 if not raw and now - last_report >= every and traffic.total:
                     last_report = now
                     links = "  ".join(f"{s}->{d} {n}" for (s, d), n in sorted(traffic.delivered.items()))

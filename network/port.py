@@ -68,16 +68,16 @@ class Port:
         self.published = 0  # messages sent
         self._key = key
         self.intrusions = Intrusions() if intrusions is None else intrusions
-        # rx key string -> (src, verifier); other sources are not reported.
-        self._src_of = {key_rx(run_id, name, s): (s, key.verifier(key_rx(run_id, name, s))) for s in self.sources}
+        # rx key string -> (src, opener); other sources are not reported.
+        self._src_of = {key_rx(run_id, name, s): (s, key.opener(key_rx(run_id, name, s))) for s in self.sources}
         self._last_rx = {s: -(2**63) for s in self.sources}  # newest send step received per source
         self._pending: list[tuple[int, int, str, float]] = []  # heap by deliver_step
         self._newest: dict[str, tuple[int, int, float]] = {}  # src -> (send, deliver, value)
         self._clock_w = -(2**63)
-        self._check_clock = key.verifier(key_clock(run_id))
+        self._open_clock = key.opener(key_clock(run_id))
         self._sign_tx = key.signer(key_tx(run_id, name))
         self._ack_key = key_ack(run_id, name)
-        self._hello_tag = key.tag(key_hello(run_id, name), b"")
+        self._hello_payload = key.sign(key_hello(run_id, name), b"")
         self._ready = False
         self._next_hello = 0.0
         self._entities = Entities()
@@ -103,7 +103,7 @@ class Port:
         if self._ready:
             return True
         while (ack := self._ack_sub.try_recv()) is not None:
-            if self._key.check(self._ack_key, ack.payload.to_bytes(), ack.attachment):
+            if self._key.open(self._ack_key, ack.payload.to_bytes()) is not None:
                 self._ready = True
                 # Nobody reads acks any more: a stranger's must not fill the channel.
                 self._entities.drop(self._ack_sub)
@@ -111,7 +111,7 @@ class Port:
             self.intrusions.drop(self._ack_key, "an ack that is not from the run's emulator")
         now = time.monotonic()
         if now >= self._next_hello and self._tx.matching_status:
-            self._hello.put(b"", attachment=self._hello_tag)
+            self._hello.put(self._hello_payload)
             self._next_hello = now + HELLO_PERIOD_S
         return False
 
@@ -138,15 +138,14 @@ class Port:
         return True
 
     def _publish(self, step: int, value: float) -> None:
-        payload = TX.pack(step, value)
-        self._tx_put(payload, attachment=self._sign_tx(payload))
+        self._tx_put(self._sign_tx(TX.pack(step, value)))
 
     def _poll_clock(self) -> None:
         recv = self._clock_sub.try_recv
-        check = self._check_clock
+        open_ = self._open_clock
         while (sample := recv()) is not None:
-            payload = sample.payload.to_bytes()
-            if not check(payload, sample.attachment):
+            payload = open_(sample.payload.to_bytes())
+            if payload is None or len(payload) != CLOCK.size:
                 self.intrusions.drop(str(sample.key_expr), "missing or wrong tag")
                 continue
             (w,) = CLOCK.unpack(payload)
@@ -162,14 +161,14 @@ class Port:
         recv = self._rx_sub.try_recv
         while (sample := recv()) is not None:
             key = str(sample.key_expr)
-            payload = sample.payload.to_bytes()
             route = src_of.get(key)
             if route is None:  # a source this port does not listen to, or a stranger
-                if not self._key.check(key, payload, sample.attachment):
+                if self._key.open(key, sample.payload.to_bytes()) is None:
                     self.intrusions.drop(key, "missing or wrong tag")
                 continue
-            src, verify = route
-            if not verify(payload, sample.attachment):
+            src, open_ = route
+            payload = open_(sample.payload.to_bytes())
+            if payload is None or len(payload) != RX.size:
                 self.intrusions.drop(key, "missing or wrong tag")
                 continue
             send_step, deliver_step, value = RX.unpack(payload)

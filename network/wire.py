@@ -1,8 +1,8 @@
 """What travels on the wire of a run: key expressions, payload codecs, Zenoh entities.
 
 Key space of one run (``<run_id>``, ``<src>``, ``<dst>``, ``<name>`` are single
-key chunks); payloads are little-endian ``struct`` formats, and every sample
-carries an attachment, the tag of network/auth.py (a stranger's samples fail it):
+key chunks); payloads are little-endian ``struct`` formats, each followed by the
+16-byte tag of network/auth.py (a stranger's samples fail it):
 
 ========================================  =======  ==============================================
 key                                       payload  meaning

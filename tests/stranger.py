@@ -1,5 +1,6 @@
 """A foreign Zenoh session on a running run's endpoint: it forges samples on the run's key
-space and replays every genuine sample it sees (tag and all).  Used by tests/test_strangers.py
+space (without a tag, or with a random one) and replays every genuine sample it sees (tag
+and all).  Used by tests/test_strangers.py
 and tests/test_network_zenoh.py."""
 from __future__ import annotations
 
@@ -19,25 +20,25 @@ FORGED_GAMMA = 1.0e6
 
 
 def forged_samples(run_id: str, k: int, victim: str = "auv2", source: str = "auv1",
-                   node: str = "node1") -> list[tuple[str, bytes, bytes | None]]:
-    """(key, payload, attachment) of one round of forgeries at step k: gamma for the
+                   node: str = "node1") -> list[tuple[str, bytes]]:
+    """(key, payload) of one round of forgeries at step k: gamma for the
     coordination laws, a watermark far ahead, handshakes, commands, replies, a set-up."""
     base = f"cpf/{run_id}"
     fake_tag = os.urandom(16)
     return [
-        (f"{base}/net/tx/{victim}", TX.pack(k, FORGED_GAMMA), None),
-        (f"{base}/net/tx/{victim}", TX.pack(k + 1, FORGED_GAMMA), fake_tag),
-        (f"{base}/net/tx/intruder", TX.pack(k, FORGED_GAMMA), None),
-        (f"{base}/net/rx/{victim}/{source}", RX.pack(k, k, FORGED_GAMMA), fake_tag),
-        (f"{base}/net/clock", CLOCK.pack(10**9), None),
-        (f"{base}/net/hello/{victim}", b"", None),
-        (f"{base}/net/ack/{victim}", b"", fake_tag),
-        (f"{base}/node/{node}/cmd", CMD.pack(k + 5), fake_tag),
-        (f"{base}/node/{node}/reply", REPLY_HEAD.pack(k, 1) + b"forged failure", None),
-        (f"{base}/node/{node}/ready", b"forged set-up failure", None),
+        (f"{base}/net/tx/{victim}", TX.pack(k, FORGED_GAMMA)),
+        (f"{base}/net/tx/{victim}", TX.pack(k + 1, FORGED_GAMMA) + fake_tag),
+        (f"{base}/net/tx/intruder", TX.pack(k, FORGED_GAMMA)),
+        (f"{base}/net/rx/{victim}/{source}", RX.pack(k, k, FORGED_GAMMA) + fake_tag),
+        (f"{base}/net/clock", CLOCK.pack(10**9)),
+        (f"{base}/net/hello/{victim}", b""),
+        (f"{base}/net/ack/{victim}", fake_tag),
+        (f"{base}/node/{node}/cmd", CMD.pack(k + 5) + fake_tag),
+        (f"{base}/node/{node}/reply", REPLY_HEAD.pack(k, 1) + b"forged failure"),
+        (f"{base}/node/{node}/ready", b"forged set-up failure"),
         (f"{base}/node/{node}/setup", json.dumps({"join": {"public": os.urandom(256).hex(),
-                                                           "key": os.urandom(32).hex()}}).encode(), None),
-        (f"{base}/sig/auv3_vehicle/state", CMD.pack(k) + struct.pack("<d", FORGED_GAMMA), fake_tag),
+                                                           "key": os.urandom(32).hex()}}).encode() + fake_tag),
+        (f"{base}/sig/auv3_vehicle/state", CMD.pack(k) + struct.pack("<d", FORGED_GAMMA) + fake_tag),
     ]
 
 
@@ -51,7 +52,7 @@ class Stranger:
         self.sub = self.session.declare_subscriber(f"cpf/{run_id}/**", zenoh.handlers.FifoChannel(1 << 16))
         self.forged = 0
         self.replayed = 0
-        self._seen: set[tuple[str, bytes, bytes | None]] = set()
+        self._seen: set[tuple[str, bytes]] = set()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
 
@@ -59,15 +60,14 @@ class Stranger:
         self._thread.start()
         return self
 
-    def put(self, key: str, payload: bytes, attachment: bytes | None) -> None:
-        self._seen.add((key, payload, attachment))   # our own samples come back: never replay them
-        self.session.put(key, payload, attachment=attachment)
+    def put(self, key: str, payload: bytes) -> None:
+        self._seen.add((key, payload))   # our own samples come back: never replay them
+        self.session.put(key, payload)
 
     def replay_seen(self) -> None:
         """Republish, once, every sample seen so far that we did not send."""
         while (sample := self.sub.try_recv()) is not None:
-            att = sample.attachment
-            item = (str(sample.key_expr), sample.payload.to_bytes(), None if att is None else att.to_bytes())
+            item = (str(sample.key_expr), sample.payload.to_bytes())
             if item not in self._seen:
                 self.put(*item)
                 self.replayed += 1

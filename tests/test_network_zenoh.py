@@ -165,7 +165,7 @@ WATCHER = textwrap.dedent(
                     next_ready = time.monotonic() + 0.01
                 while (m := rx.try_recv()) is not None:
                     _, _, _, _, dst, src = str(m.key_expr).split("/")
-                    send, deliver, value = struct.unpack("<qqd", m.payload.to_bytes())
+                    send, deliver, value = struct.unpack_from("<qqd", m.payload.to_bytes())  # the run tag follows
                     got.append([src, dst, send, deliver, struct.pack("<d", value).hex()])
                 time.sleep(0.0005)
         finally:
@@ -397,7 +397,7 @@ def test_loss_jitter_send_period_and_freshness_through_zenoh() -> None:
                     assert time.monotonic() < deadline, "stop marker never arrived"
                     while (m := rx.try_recv()) is not None:
                         *_, dst, src = str(m.key_expr).split("/")
-                        send, deliver, value = struct.unpack("<qqd", m.payload.to_bytes())
+                        send, deliver, value = struct.unpack_from("<qqd", m.payload.to_bytes())  # the run tag follows
                         assert struct.pack("<d", value) == struct.pack("<d", values[src][send])
                         assert (src, dst, send, deliver) not in watched
                         watched.add((src, dst, send, deliver))
@@ -588,12 +588,12 @@ def test_run_keys_tag_and_seal() -> None:
     from network.auth import JoinSecret, RunKey, seal
 
     key = RunKey.fresh()
-    tag = key.tag("cpf/r/net/tx/a", b"payload")
-    assert len(tag) == 16 and key.check("cpf/r/net/tx/a", b"payload", zenoh.ZBytes(tag))
-    assert not key.check("cpf/r/net/tx/b", b"payload", zenoh.ZBytes(tag))      # another key expression
-    assert not key.check("cpf/r/net/tx/a", b"payloaD", zenoh.ZBytes(tag))      # another payload
-    assert not key.check("cpf/r/net/tx/a", b"payload", None)
-    assert not RunKey.fresh().check("cpf/r/net/tx/a", b"payload", zenoh.ZBytes(tag))   # another run
+    signed = key.sign("cpf/r/net/tx/a", b"payload")
+    assert len(signed) == 7 + 16 and key.open("cpf/r/net/tx/a", signed) == b"payload"
+    assert key.open("cpf/r/net/tx/b", signed) is None                     # another key expression
+    assert key.open("cpf/r/net/tx/a", b"payloaD" + signed[7:]) is None    # another payload
+    assert key.open("cpf/r/net/tx/a", b"payload") is None and key.open("cpf/r/net/tx/a", b"") is None
+    assert RunKey.fresh().open("cpf/r/net/tx/a", signed) is None          # another run
     node = JoinSecret()
     sealed = seal(key, node.public)
     assert node.open(sealed).secret == key.secret

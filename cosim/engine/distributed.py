@@ -17,7 +17,7 @@ Key space of a run (besides the emulator's cpf/<run_id>/net/**):
   cpf/<run_id>/node/<node>/left     node -> master  JSON: what the node dropped (after stop)
   cpf/<run_id>/sig/<instance>/<state|through>  node -> nodes  <q step, then doubles: outputs of
         an instance that feed instances on other nodes (RemoteGroup)
-Every sample but the join reply carries the tag of network/auth.py under the run's key, which
+Every payload but the join reply ends with the tag of network/auth.py under the run's key, which
 only the master and the nodes it set up hold; a sample that fails it, or repeats a step, is
 dropped and counted (summary.json "intrusions"). Liveliness tokens carry no tag: a stranger can
 stop a run (by faking a node's arrival or departure), not change its numbers.
@@ -211,23 +211,22 @@ class _NodeLink:
         self.cmd = session.declare_publisher(self.cmd_key, congestion_control=zenoh.CongestionControl.BLOCK)
         self.setup = session.declare_publisher(self.setup_key, congestion_control=zenoh.CongestionControl.BLOCK)
         self.subs = [session.declare_subscriber(key(run_id, "node", name, kind),
-                                                self._checked(kind, run_key.verifier(key(run_id, "node", name, kind)),
+                                                self._checked(kind, run_key.opener(key(run_id, "node", name, kind)),
                                                               intrusions, events))
                      for kind in ("reply", "ready", "left")]
 
-    def _checked(self, kind: str, verify, intrusions: Intrusions, events: queue.SimpleQueue):
+    def _checked(self, kind: str, open_, intrusions: Intrusions, events: queue.SimpleQueue):
 
         def on_sample(sample) -> None:
-            data = sample.payload.to_bytes()
-            if verify(data, sample.attachment):
+            data = open_(sample.payload.to_bytes())
+            if data is not None:
                 events.put((kind, self.name, data))
             else:
                 intrusions.drop(str(sample.key_expr), f"a {kind} that is not from node '{self.name}' of the run")
         return on_sample
 
     def put_cmd(self, step: int) -> None:
-        payload = CMD.pack(step)
-        self.cmd.put(payload, attachment=self.sign_cmd(payload))
+        self.cmd.put(self.sign_cmd(CMD.pack(step)))
 
     def close(self) -> None:
         undeclare_all((self.cmd, self.setup, *self.subs))
@@ -351,7 +350,7 @@ class DistributedMaster:
                 "send": {p.node: [self.plan.send_schedule(p.node).period_steps,
                                   self.plan.send_schedule(p.node).offset_steps] for p in part.publications},
             }).encode()
-            link.setup.put(setup, attachment=self.key.tag(link.setup_key, setup))
+            link.setup.put(self.key.sign(link.setup_key, setup))
         ready: set[str] = set()
         while ready != set(self._links):
             if self._stop_requested:

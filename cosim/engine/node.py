@@ -20,7 +20,7 @@ from typing import Mapping, Sequence
 
 import zenoh
 
-from network.auth import Intrusions, JoinSecret, RunKey
+from network.auth import TAG_BYTES, Intrusions, JoinSecret, RunKey
 from network.port import Port
 from network.schedule import SendSchedule
 from network.zenoh_config import session_config
@@ -89,11 +89,11 @@ class _Signals:
         for group in system.imports:
             self._entities.append(session.declare_subscriber(
                 signal_key(run_id, group),
-                lambda sample, g=group, v=run_key.verifier(signal_key(run_id, group)): self._arrive(g, v, sample)))
+                lambda sample, g=group, o=run_key.opener(signal_key(run_id, group)): self._arrive(g, o, sample)))
 
-    def _arrive(self, group: RemoteGroup, verify, sample) -> None:
-        data = sample.payload.to_bytes()
-        if not verify(data, sample.attachment):
+    def _arrive(self, group: RemoteGroup, open_, sample) -> None:
+        data = open_(sample.payload.to_bytes())
+        if data is None:
             self._intrusions.drop(str(sample.key_expr), "missing or wrong tag")
             return
         (step,) = CMD.unpack_from(data)
@@ -105,8 +105,7 @@ class _Signals:
             self._arrived.notify_all()
 
     def export(self, step: int, group: RemoteGroup, values) -> None:
-        payload = CMD.pack(step) + struct.pack(f"<{len(values)}d", *values)
-        self._pubs[group].put(payload, attachment=self._signers[group](payload))
+        self._pubs[group].put(self._signers[group](CMD.pack(step) + struct.pack(f"<{len(values)}d", *values)))
 
     def fetch(self, step: int, group: RemoteGroup):
         with self._arrived:
@@ -179,7 +178,7 @@ class _Guard:
         self.secret = JoinSecret()
         self.key: RunKey | None = None
         self.intrusions = Intrusions()
-        self._check_cmd = None
+        self._open_cmd = None
         self._last_cmd = -1
 
     def answer(self, query) -> None:
@@ -192,19 +191,21 @@ class _Guard:
             self.intrusions.drop(where, "a second set-up")
             return None
         try:
-            run_key = self.secret.open(json.loads(data)["join"])
+            run_key = self.secret.open(json.loads(data[:-TAG_BYTES])["join"])
         except (ValueError, KeyError, TypeError):
             run_key = None
-        if run_key is None or not run_key.check(where, data, sample.attachment):
+        payload = None if run_key is None else run_key.open(where, data)
+        if payload is None:
             self.intrusions.drop(where, "a set-up not sealed for this node")
             return None
-        self._check_cmd, self.key = run_key.verifier(self.base + "/cmd"), run_key
-        return data
+        self._open_cmd, self.key = run_key.opener(self.base + "/cmd"), run_key
+        return payload
 
     def command(self, sample) -> bytes | None:
         """A command of the master's, or None (unsigned, or a step already commanded)."""
-        data, where = sample.payload.to_bytes(), self.base + "/cmd"
-        if self._check_cmd is None or not self._check_cmd(data, sample.attachment):
+        where = self.base + "/cmd"
+        data = None if self._open_cmd is None else self._open_cmd(sample.payload.to_bytes())
+        if data is None or len(data) != CMD.size:
             self.intrusions.drop(where, "missing or wrong tag")
             return None
         (k,) = CMD.unpack(data)
@@ -214,9 +215,10 @@ class _Guard:
         self._last_cmd = max(self._last_cmd, k)
         return data
 
-    def tag(self, kind: str, payload: bytes) -> bytes:
+    def sign(self, kind: str, payload: bytes) -> bytes:
+        """``payload`` with its tag, to put on ``<base>/<kind>``."""
         assert self.key is not None
-        return self.key.tag(f"{self.base}/{kind}", payload)
+        return self.key.sign(f"{self.base}/{kind}", payload)
 
 
 def serve(options: NodeOptions) -> int:
@@ -292,10 +294,10 @@ def serve(options: NodeOptions) -> int:
                 master.setup()
             except Exception as exc:
                 failure = f"{type(exc).__name__}: {exc}".encode()
-                ready.put(failure, attachment=guard.tag("ready", failure))
+                ready.put(guard.sign("ready", failure))
                 say(f"set-up failed: {exc}")
                 return 1
-            ready.put(b"", attachment=guard.tag("ready", b""))
+            ready.put(guard.sign("ready", b""))
             while True:
                 payload = next_event(("cmd",), "command")
                 if payload is None:
@@ -303,7 +305,7 @@ def serve(options: NodeOptions) -> int:
                 (k,) = CMD.unpack(payload)
                 if k == STOP:   # say what was dropped here (summary.json counts it)
                     report = json.dumps(guard.intrusions.to_json()).encode()
-                    session.put(base + "/left", report, attachment=guard.tag("left", report),
+                    session.put(base + "/left", guard.sign("left", report),
                                 congestion_control=zenoh.CongestionControl.BLOCK)
                     return 0
                 try:
@@ -312,12 +314,12 @@ def serve(options: NodeOptions) -> int:
                     master.step_once(k)
                 except Exception as exc:  # the FMU's error, with its name, time and log
                     failure = REPLY_HEAD.pack(k, 1) + str(exc).encode()
-                    reply.put(failure, attachment=guard.tag("reply", failure))
+                    reply.put(guard.sign("reply", failure))
                     say(f"failed at step {k}: {exc}")
                     return 1
                 row = master.recorder.row
                 answer = REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:])
-                reply.put(answer, attachment=guard.tag("reply", answer))
+                reply.put(guard.sign("reply", answer))
         finally:
             if master is not None:
                 master.close()
