@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmus.build import build_all, precompile
-from network.emulator import InProcessNetwork
+from network.inprocess import InProcessNetwork
 from theory.results import TheoryResult
 
 from .engine.distributed import DistributedOptions
@@ -45,7 +45,7 @@ class RunOptions:
     plots: bool = True
     run_id: str | None = None
     distributed: DistributedOptions | None = None   # None: every FMU in this process
-    network_sessions: str = "shared"          # in-process: see network.emulator.InProcessNetwork
+    network_sessions: str = "shared"          # in-process: see network.inprocess.InProcessNetwork
 
 
 @dataclass(frozen=True)
@@ -241,6 +241,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                                   "dropped": netlog.dropped},
                         wall_time=wall, steps=steps_done, status=status,
                         error=None if error is None else (str(error) or type(error).__name__))
+    # Samples refused because they were not signed with the run's key (network/auth.py).
+    summary["intrusions"] = {"dropped": 0, "keys": {}} if driver is None else driver.intrusions.to_json()
     _add_theory(summary, scn, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if options.plots and recorder.count > 1:

@@ -1,12 +1,11 @@
 """Watch a run's network traffic live: a plain Zenoh subscriber on cpf/<run_id>/net/**.
 
-Any Zenoh client can do the same; this one decodes the payloads (network/emulator.py
+Any Zenoh client can do the same; this one decodes the payloads (network/wire.py
 documents the key space) and prints per-link counts, or every message with `raw`.
 It stops by itself when the run ends (no traffic for `idle` seconds) or after `duration`.
 """
 from __future__ import annotations
 
-import struct
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -14,10 +13,9 @@ from typing import Callable, TextIO
 
 import zenoh
 
+from .auth import TAG_BYTES
+from .wire import CLOCK, RX
 from .zenoh_config import peer_config
-
-RX = struct.Struct("<qqd")
-CLOCK = struct.Struct("<q")
 
 
 @dataclass
@@ -58,15 +56,15 @@ def watch(endpoint: str, run_id: str, *, idle: float = 5.0, duration: float | No
                     key = str(sample.key_expr)[len(prefix):]
                     parts = key.split("/")
                     data = sample.payload.to_bytes()
-                    if parts[0] == "rx" and len(parts) == 3 and len(data) == RX.size:
-                        send, deliver, value = RX.unpack(data)
+                    if parts[0] == "rx" and len(parts) == 3 and len(data) == RX.size + TAG_BYTES:
+                        send, deliver, value = RX.unpack_from(data)   # the run's tag follows
                         link = (parts[2], parts[1])
                         traffic.delivered[link] += 1
                         traffic.last_value[link] = (send, value)
                         if raw:
                             write(f"{link[0]} -> {link[1]}  sent step {send}  due step {deliver}  gamma {value!r}")
-                    elif parts[0] == "clock" and len(data) == CLOCK.size:
-                        traffic.watermark = max(traffic.watermark, CLOCK.unpack(data)[0])
+                    elif parts[0] == "clock" and len(data) == CLOCK.size + TAG_BYTES:
+                        traffic.watermark = max(traffic.watermark, CLOCK.unpack_from(data)[0])
                 if not raw and now - last_report >= every and traffic.total:
                     last_report = now
                     links = "  ".join(f"{s}->{d} {n}" for (s, d), n in sorted(traffic.delivered.items()))

@@ -16,17 +16,11 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from network.emulator import (
-    SESSION_LAYOUTS,
-    Emulator,
-    InProcessNetwork,
-    MessageRecord,
-    NetworkProtocolError,
-    NetworkTimeout,
-    Port,
-    connect_all,
-    key_rx,
-)
+from network.auth import RunKey
+from network.emulator import Emulator
+from network.inprocess import SESSION_LAYOUTS, InProcessNetwork
+from network.port import Port, connect_all
+from network.wire import MessageRecord, NetworkProtocolError, NetworkTimeout, key_rx
 from cosim.config import plan_from_config
 from network.schedule import NetworkPlan
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
@@ -171,7 +165,7 @@ WATCHER = textwrap.dedent(
                     next_ready = time.monotonic() + 0.01
                 while (m := rx.try_recv()) is not None:
                     _, _, _, _, dst, src = str(m.key_expr).split("/")
-                    send, deliver, value = struct.unpack("<qqd", m.payload.to_bytes())
+                    send, deliver, value = struct.unpack_from("<qqd", m.payload.to_bytes())  # the run tag follows
                     got.append([src, dst, send, deliver, struct.pack("<d", value).hex()])
                 time.sleep(0.0005)
         finally:
@@ -263,8 +257,9 @@ def test_handshake_times_out_naming_the_port() -> None:
     with zenoh.open(peer_config(listen=[endpoint])) as em_session, zenoh.open(
         peer_config(connect=[endpoint])
     ) as port_session:
-        emulator = Emulator(em_session, "run-a", plan, NODES, lambda r: None)
-        lost = Port(port_session, "run-b", "auv2", ("auv1", "auv3"))  # other run: never acked
+        key = RunKey.fresh()
+        emulator = Emulator(em_session, "run-a", plan, NODES, lambda r: None, key=key)
+        lost = Port(port_session, "run-b", "auv2", ("auv1", "auv3"), key=key)  # other run: never acked
         try:
             with pytest.raises(NetworkTimeout, match=r"port\(s\) auv2 not acknowledged within 0.3 s"):
                 connect_all(emulator, [lost], timeout=0.3)
@@ -288,7 +283,7 @@ def test_process_exits_by_itself_after_a_run() -> None:
     guards against a hang)."""
     script = textwrap.dedent(
         """
-        from network.emulator import InProcessNetwork
+        from network.inprocess import InProcessNetwork
         from cosim.config import plan_from_config
         plan = plan_from_config({"topology": [["a", "b"]], "delay": 0.2}, ["a", "b"], 0.1)
         with InProcessNetwork("exit", plan, lambda r: None, timeout=5.0) as net:
@@ -310,11 +305,12 @@ def test_receivers_only_report_their_listed_sources() -> None:
     sessions = [zenoh.open(peer_config(listen=[endpoint]))]
     try:
         sessions += [zenoh.open(peer_config(connect=[endpoint])) for _ in NODES]
-        emulator = Emulator(sessions[0], "only", plan, NODES, lambda r: None)
+        key = RunKey.fresh()
+        emulator = Emulator(sessions[0], "only", plan, NODES, lambda r: None, key=key)
         ports = [
-            Port(sessions[1], "only", "auv1", ("auv2",)),
-            Port(sessions[2], "only", "auv2", ("auv1",)),
-            Port(sessions[3], "only", "auv3", ("auv2",)),
+            Port(sessions[1], "only", "auv1", ("auv2",), key=key),
+            Port(sessions[2], "only", "auv2", ("auv1",), key=key),
+            Port(sessions[3], "only", "auv3", ("auv2",), key=key),
         ]
         try:
             connect_all(emulator, ports, timeout=5.0)
@@ -401,7 +397,7 @@ def test_loss_jitter_send_period_and_freshness_through_zenoh() -> None:
                     assert time.monotonic() < deadline, "stop marker never arrived"
                     while (m := rx.try_recv()) is not None:
                         *_, dst, src = str(m.key_expr).split("/")
-                        send, deliver, value = struct.unpack("<qqd", m.payload.to_bytes())
+                        send, deliver, value = struct.unpack_from("<qqd", m.payload.to_bytes())  # the run tag follows
                         assert struct.pack("<d", value) == struct.pack("<d", values[src][send])
                         assert (src, dst, send, deliver) not in watched
                         watched.add((src, dst, send, deliver))
@@ -454,7 +450,7 @@ def test_watermark_and_protocol_with_send_periods() -> None:
         ports["auv3"].send(3, 3.0)
         assert em.pump(until_step=5, timeout=2.0) == 5  # auv3 complete up to 5, auv1 up to 6
         # A sender skipping one of its send steps breaks the protocol.
-        ports["auv3"]._tx_put(struct.pack("<qd", 9, 3.0))  # 6 is due first
+        ports["auv3"]._publish(9, 3.0)  # signed, but 6 is due first
         with pytest.raises(NetworkProtocolError, match=r"'auv3' sent step 9 after step 3, expected step 6"):
             em.pump(until_step=6, timeout=2.0)
 
@@ -523,3 +519,85 @@ def test_cosim_equals_the_reference_with_loss_jitter_periods_and_freshness(cpf, 
            for t, src, dst, _, status, w in rows]
     assert got == expect
     assert {"dropped", "delivered"} <= {e[3] for e in expect}
+
+
+# --- strangers on the endpoint -----------------------------------------------------------
+
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
+def test_a_stranger_forging_and_replaying_changes_nothing_and_is_counted(sessions: str) -> None:
+    """A foreign session on the emulator's endpoint forges gamma (tx and rx), a watermark
+    far ahead and handshakes every step, and replays every genuine sample it sees: the
+    deliveries and records are those of the undisturbed run, and every forgery is counted."""
+    from tests.stranger import Stranger, forged_samples
+
+    plan = paper_plan(0.5)
+    values = random_values(5, STEPS)
+    clean: list[MessageRecord] = []
+    with InProcessNetwork(run_id(), plan, clean.append, timeout=5.0, sessions=sessions) as net:
+        seen_clean = run_lockstep(net, values, STEPS)
+        net.drain(STEPS - 1)
+    records: list[MessageRecord] = []
+    rid = run_id()
+    with InProcessNetwork(rid, plan, records.append, timeout=5.0, sessions=sessions) as net:
+        stranger = Stranger(net.endpoint, rid)
+        try:
+            seen: set[Delivery] = set()
+            for k in range(STEPS):
+                for item in forged_samples(rid, k):
+                    stranger.put(*item)
+                seen |= run_lockstep_step(net, values, k)
+                stranger.replay_seen()
+            net.drain(STEPS - 1)
+            # Every forgery reaches the emulator's session (the ports on it in "shared") in the
+            # order sent; wait until the last round is counted (the deadline only guards a hang).
+            last = (f"cpf/{rid}/net/tx/intruder", f"cpf/{rid}/net/hello/auv2")
+            deadline = time.monotonic() + 10.0
+            while min(net.intrusions.keys.get(k, 0) for k in last) < STEPS and time.monotonic() < deadline:
+                net.emulator.pump()
+                for port in net.ports.values():
+                    port.receive(STEPS - 1)
+                time.sleep(0.01)
+        finally:
+            stranger.stop()
+    assert seen == seen_clean and records == clean
+    keys = net.intrusions.keys
+    base = f"cpf/{rid}/net"
+    assert keys[f"{base}/tx/intruder"] == STEPS and keys[f"{base}/hello/auv2"] == STEPS
+    assert keys[f"{base}/tx/auv2"] >= 2 * STEPS          # + the replays of auv2's genuine messages
+    assert stranger.replayed > STEPS
+    if sessions == "shared":   # the ports are on the session the stranger reached
+        assert keys[f"{base}/rx/auv2/auv1"] >= STEPS and keys[f"{base}/clock"] >= STEPS
+        assert f"{base}/ack/auv2" not in keys   # nobody listens for acks after the handshake
+    assert net.intrusions.dropped == sum(keys.values()) and set(keys) <= {
+        f"{base}/{k}" for k in ("tx/intruder", "tx/auv1", "tx/auv2", "tx/auv3", "hello/auv2", "ack/auv2",
+                                "clock", "rx/auv1/auv2", "rx/auv2/auv1", "rx/auv2/auv3", "rx/auv3/auv2")}
+
+
+def run_lockstep_step(net: InProcessNetwork, values: dict[str, list[float]], k: int) -> set[Delivery]:
+    """One exchange of run_lockstep."""
+    seen: set[Delivery] = set()
+    out = net.exchange(k, {name: values[name][k] for name in NODES})
+    for dst, got in out.items():
+        for src, (value, send_step) in got.items():
+            assert struct.pack("<d", value) == struct.pack("<d", values[src][send_step])
+            seen.add((src, dst, send_step, k))
+    return seen
+
+
+def test_run_keys_tag_and_seal() -> None:
+    from network.auth import JoinSecret, RunKey, seal
+
+    key = RunKey.fresh()
+    signed = key.sign("cpf/r/net/tx/a", b"payload")
+    assert len(signed) == 7 + 16 and key.open("cpf/r/net/tx/a", signed) == b"payload"
+    assert key.open("cpf/r/net/tx/b", signed) is None                     # another key expression
+    assert key.open("cpf/r/net/tx/a", b"payloaD" + signed[7:]) is None    # another payload
+    assert key.open("cpf/r/net/tx/a", b"payload") is None and key.open("cpf/r/net/tx/a", b"") is None
+    assert RunKey.fresh().open("cpf/r/net/tx/a", signed) is None          # another run
+    node = JoinSecret()
+    sealed = seal(key, node.public)
+    assert node.open(sealed).secret == key.secret
+    assert JoinSecret().open(sealed).secret != key.secret   # only the node it was sealed for
+    assert key.secret.hex() not in json.dumps(sealed) + repr(key)
+    with pytest.raises(ValueError):
+        seal(key, (1).to_bytes(256, "big"))   # a degenerate public value

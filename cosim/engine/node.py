@@ -20,7 +20,8 @@ from typing import Mapping, Sequence
 
 import zenoh
 
-from network.emulator import Port
+from network.auth import TAG_BYTES, Intrusions, JoinSecret, RunKey
+from network.port import Port
 from network.schedule import SendSchedule
 from network.zenoh_config import session_config
 
@@ -68,31 +69,43 @@ def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
 
 class _Signals:
     """Outputs crossing between nodes, node to node through the master's session (the nodes
-    are its Zenoh clients); a fetch waits for its step."""
+    are its Zenoh clients); a fetch waits for its step.  Signed with the run key; what fails,
+    or repeats a step already fetched, is dropped and counted."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float):
+    def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float,
+                 run_key: RunKey, intrusions: Intrusions):
         self.timeout = timeout
         self._got: dict[tuple[RemoteGroup, int], tuple[float, ...]] = {}
+        self._fetched: dict[RemoteGroup, int] = {g: -1 for g in system.imports}
         self._arrived = threading.Condition()
         self._abort: str | None = None
+        self._intrusions = intrusions
         self._entities = []
+        self._signers = {g: run_key.signer(signal_key(run_id, g)) for g in system.exports}
         for group in system.exports:
             self._entities.append(session.declare_publisher(
                 signal_key(run_id, group), congestion_control=zenoh.CongestionControl.BLOCK))
         self._pubs = dict(zip(system.exports, self._entities))
         for group in system.imports:
             self._entities.append(session.declare_subscriber(
-                signal_key(run_id, group), lambda sample, g=group: self._arrive(g, sample)))
+                signal_key(run_id, group),
+                lambda sample, g=group, o=run_key.opener(signal_key(run_id, group)): self._arrive(g, o, sample)))
 
-    def _arrive(self, group: RemoteGroup, sample) -> None:
-        data = sample.payload.to_bytes()
+    def _arrive(self, group: RemoteGroup, open_, sample) -> None:
+        data = open_(sample.payload.to_bytes())
+        if data is None:
+            self._intrusions.drop(str(sample.key_expr), "missing or wrong tag")
+            return
         (step,) = CMD.unpack_from(data)
         with self._arrived:
+            if step <= self._fetched[group]:
+                self._intrusions.drop(str(sample.key_expr), f"step {step} again (a replay)")
+                return
             self._got[group, step] = struct.unpack_from(f"<{len(group.variables)}d", data, CMD.size)
             self._arrived.notify_all()
 
     def export(self, step: int, group: RemoteGroup, values) -> None:
-        self._pubs[group].put(CMD.pack(step) + struct.pack(f"<{len(values)}d", *values))
+        self._pubs[group].put(self._signers[group](CMD.pack(step) + struct.pack(f"<{len(values)}d", *values)))
 
     def fetch(self, step: int, group: RemoteGroup):
         with self._arrived:
@@ -101,6 +114,7 @@ class _Signals:
                                    f"from the node hosting it within {self.timeout} s")
             if self._abort:
                 raise RuntimeError(f"waiting for {group.instance} outputs of step {step}: {self._abort}")
+            self._fetched[group] = max(self._fetched[group], step)
             return self._got.pop((group, step))
 
     def abort(self, reason: str) -> None:
@@ -153,6 +167,60 @@ def _client_config(options: NodeOptions) -> zenoh.Config:
     return config
 
 
+class _Guard:
+    """The node's end of the run key (network/auth.py): it answers the master's join query
+    with its key-exchange value, opens the run key from the first set-up sealed for it,
+    then lets through only the master's signed commands, each step once, and signs what
+    the node sends.  Called from Zenoh callbacks."""
+
+    def __init__(self, base: str):
+        self.base = base
+        self.secret = JoinSecret()
+        self.key: RunKey | None = None
+        self.intrusions = Intrusions()
+        self._open_cmd = None
+        self._last_cmd = -1
+
+    def answer(self, query) -> None:
+        query.reply(self.base + "/join", self.secret.public)
+
+    def setup(self, sample) -> bytes | None:
+        """The set-up payload if it is the first one sealed for this node, else None."""
+        data, where = sample.payload.to_bytes(), self.base + "/setup"
+        if self.key is not None:
+            self.intrusions.drop(where, "a second set-up")
+            return None
+        try:
+            run_key = self.secret.open(json.loads(data[:-TAG_BYTES])["join"])
+        except (ValueError, KeyError, TypeError):
+            run_key = None
+        payload = None if run_key is None else run_key.open(where, data)
+        if payload is None:
+            self.intrusions.drop(where, "a set-up not sealed for this node")
+            return None
+        self._open_cmd, self.key = run_key.opener(self.base + "/cmd"), run_key
+        return payload
+
+    def command(self, sample) -> bytes | None:
+        """A command of the master's, or None (unsigned, or a step already commanded)."""
+        where = self.base + "/cmd"
+        data = None if self._open_cmd is None else self._open_cmd(sample.payload.to_bytes())
+        if data is None or len(data) != CMD.size:
+            self.intrusions.drop(where, "missing or wrong tag")
+            return None
+        (k,) = CMD.unpack(data)
+        if k != STOP and k <= self._last_cmd:
+            self.intrusions.drop(where, f"step {k} again (a replay)")
+            return None
+        self._last_cmd = max(self._last_cmd, k)
+        return data
+
+    def sign(self, kind: str, payload: bytes) -> bytes:
+        """``payload`` with its tag, to put on ``<base>/<kind>``."""
+        assert self.key is not None
+        return self.key.sign(f"{self.base}/{kind}", payload)
+
+
 @dataclass
 class _Hosted:
     """What the set-up built: the node's Master, its ports and its node-to-node signals."""
@@ -178,8 +246,10 @@ class _Inbox:
         self.run_id, self.wait, self.say, self.hosted = run_id, wait, say, hosted
         self._events: queue.SimpleQueue = queue.SimpleQueue()  # (kind, payload)
 
-    def put(self, kind: str, sample) -> None:
-        self._events.put((kind, sample.payload.to_bytes()))
+    def put(self, kind: str, data: bytes | None) -> None:
+        """A payload the guard let through (None: dropped there)."""
+        if data is not None:
+            self._events.put((kind, data))
 
     def on_master(self, sample) -> None:
         gone = sample.kind == zenoh.SampleKind.DELETE
@@ -203,46 +273,50 @@ class _Inbox:
                 return payload
 
 
-def _set_up(hosted: _Hosted, session: zenoh.Session, spec: dict, options: NodeOptions) -> None:
+def _set_up(hosted: _Hosted, session: zenoh.Session, spec: dict, options: NodeOptions, guard: _Guard) -> None:
     """Build this node's share of the System from the master's set-up message, join the network
     and set the FMUs up; fills `hosted` as it goes, so a failure closes what was built."""
     build_dir = options.build_dir
     fmus = {fname: fmu_cache_path(build_dir, fname, base64.b64decode(blob)) for fname, blob in spec["fmus"].items()}
     system = _system(spec["system"], fmus)
     for node, sources in spec["sources"].items():
-        port = Port(session, options.run_id, node, sources, spec["freshness_steps"], SendSchedule(*spec["send"][node]))
+        port = Port(session, options.run_id, node, sources, spec["freshness_steps"], SendSchedule(*spec["send"][node]),
+                    key=guard.key, intrusions=guard.intrusions)
         hosted.ports[node] = port
         port.handshake(timeout=options.wait)
     hosted.grid = StepGrid(spec["step"], spec["n_steps"])   # the master's grid, as built once there
     master_options = MasterOptions(step=hosted.grid.step, stop_time=spec["stop_time"],
                                    extract_dir=Path(build_dir) / "extracted", progress=False)
     if system.exports or system.imports:
-        hosted.signals = _Signals(session, options.run_id, system, spec["step_timeout"])
+        hosted.signals = _Signals(session, options.run_id, system, spec["step_timeout"], guard.key, guard.intrusions)
     hosted.master = Master(system, master_options, _Ports(hosted.ports, spec["step_timeout"]), _LastRow(),
                            signals=hosted.signals)
     hosted.master.setup()
 
 
-def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say) -> int:
-    """Step when the master says, reply with the recorded row; returns the exit code."""
+def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, session: zenoh.Session) -> int:
+    """Step when the master says, reply with the recorded row (signed); returns the exit code."""
     master, grid = hosted.master, hosted.grid
     while True:
         payload = inbox.next(("cmd",), "command")
         if payload is None:
             return 3
         (k,) = CMD.unpack(payload)
-        if k == STOP:
+        if k == STOP:   # say what was dropped here (summary.json counts it)
+            report = json.dumps(guard.intrusions.to_json()).encode()
+            session.put(guard.base + "/left", guard.sign("left", report),
+                        congestion_control=zenoh.CongestionControl.BLOCK)
             return 0
         try:
             if not 0 <= k <= grid.n_steps:
                 raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
             master.step_once(k)
         except Exception as exc:  # the FMU's error, with its name, time and log
-            reply.put(REPLY_HEAD.pack(k, 1) + str(exc).encode())
+            reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 1) + str(exc).encode()))
             say(f"failed at step {k}: {exc}")
             return 1
         row = master.recorder.row
-        reply.put(REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:]))
+        reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:])))
 
 
 def serve(options: NodeOptions) -> int:
@@ -259,9 +333,11 @@ def serve(options: NodeOptions) -> int:
         base = key(run_id, "node", name)
         hosted = _Hosted()
         inbox = _Inbox(run_id, options.wait, say, hosted)
+        guard = _Guard(base)
         # Undeclared in finally.
-        setup_sub = session.declare_subscriber(base + "/setup", lambda s: inbox.put("setup", s))
-        cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: inbox.put("cmd", s))
+        join = session.declare_queryable(base + "/join", guard.answer)
+        setup_sub = session.declare_subscriber(base + "/setup", lambda s: inbox.put("setup", guard.setup(s)))
+        cmd_sub = session.declare_subscriber(base + "/cmd", lambda s: inbox.put("cmd", guard.command(s)))
         reply = session.declare_publisher(base + "/reply", congestion_control=zenoh.CongestionControl.BLOCK)
         ready = session.declare_publisher(base + "/ready", congestion_control=zenoh.CongestionControl.BLOCK)
         master_alive = session.liveliness().declare_subscriber(
@@ -273,13 +349,14 @@ def serve(options: NodeOptions) -> int:
                 return 3
             spec = json.loads(payload)
             try:
-                _set_up(hosted, session, spec, options)
+                _set_up(hosted, session, spec, options, guard)
             except Exception as exc:
-                ready.put(f"{type(exc).__name__}: {exc}".encode())
+                failure = f"{type(exc).__name__}: {exc}".encode()
+                ready.put(guard.sign("ready", failure))
                 say(f"set-up failed: {exc}")
                 return 1
-            ready.put(b"")
-            return _command_loop(inbox, hosted, reply, say)
+            ready.put(guard.sign("ready", b""))
+            return _command_loop(inbox, hosted, reply, say, guard, session)
         finally:
             hosted.close()
-            undeclare_all((token, master_alive, setup_sub, cmd_sub, reply, ready))
+            undeclare_all((token, master_alive, setup_sub, cmd_sub, join, reply, ready))
