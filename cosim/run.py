@@ -28,11 +28,14 @@ from .engine.recorder import NetworkLog, ResultsRecorder
 from .exit import before_loading_fmus
 from .fmi import load_model
 from .scenario import Catalog, build_system, load_scenario
-from .summary import summarize
+from .summary import SeriesStats, summarize_stats
 
 
 def default_build_dir() -> Path:
     return Path(os.environ.get("CPF_BUILD_DIR", Path.home() / ".cache" / "cpf-cosim" / "build"))
+
+
+RECORD_FORMATS = {"csv": ("csv",), "parquet": ("parquet",), "both": ("csv", "parquet")}
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,13 @@ class RunOptions:
     run_id: str | None = None
     distributed: DistributedOptions | None = None   # None: every FMU in this process
     network_sessions: str = "shared"          # in-process: see network.emulator.InProcessNetwork
+    record_every: int = 1                     # results keep rows k % record_every == 0 and the last
+    record_format: str = "csv"                # "csv", "parquet" (results.parquet) or "both"
+
+    def __post_init__(self) -> None:
+        if self.record_format not in RECORD_FORMATS or self.record_every < 1:
+            raise ValueError(f"record: every {self.record_every} (>= 1), format {self.record_format!r} "
+                             f"(one of {', '.join(RECORD_FORMATS)})")
 
 
 @dataclass(frozen=True)
@@ -204,7 +214,10 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     out = Path(options.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     meta = _run_meta(scn, placement, options)
-    recorder = ResultsRecorder(out / "results.csv", [f"{i}.{v}" for i, v in system.record], grid.n_rows)
+    columns = [f"{i}.{v}" for i, v in system.record]
+    stats = SeriesStats(["time", *columns], list(scn.vehicles), scn.transient)   # the summary, streamed
+    recorder = ResultsRecorder(out / "results.csv", columns, every=options.record_every, keep=(),
+                               formats=RECORD_FORMATS[options.record_format], observers=[stats.update])
     netlog = NetworkLog(out / "network.csv", grid.step)
     run_id = options.run_id or f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
     models = {fmus[name]: model for name, model in models_by_name.items()}
@@ -232,7 +245,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
             recorder.close()
             netlog.close()
     steps_done, last_exchanged = (0, -1) if driver is None else (driver.steps_done, driver.last_exchanged)
-    summary = summarize(recorder.columns, recorder.rows, list(scn.vehicles), k=scn.k, v_L=scn.v_L,
+    summary = summarize_stats(stats, list(scn.vehicles), k=scn.k, v_L=scn.v_L,
                         tau=scn.tau, law=scn.law, transient=scn.transient, plan=scn.plan, step=scn.step,
                         messages={"published": sum(len(scn.plan.send_schedule(p.node).steps(0, last_exchanged + 1))
                                                    for p in system.publications),
@@ -242,7 +255,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                         error=None if error is None else (str(error) or type(error).__name__))
     _add_theory(summary, scn, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if options.plots and recorder.count > 1:
+    if options.plots and recorder.count > 1 and (out / "results.csv").is_file():
         from .plots import plot_run
         plot_run(out)
     return RunOutcome(summary, out, error)

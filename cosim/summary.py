@@ -21,47 +21,128 @@ def decay_rate(t: np.ndarray, err: np.ndarray, t_from: float, floor: float = 1e-
     return float(-slope)
 
 
-def summarize(columns: Sequence[str], rows: np.ndarray, vehicles: Sequence[str], *, k: float,
-              v_L: float, tau: float, law: str, transient: float, plan: NetworkPlan, step: float,
-              messages: Mapping[str, int], wall_time: float, steps: int, status: str,
-              error: str | None = None) -> dict:
-    col = {name: i for i, name in enumerate(columns)}
-    t = rows[:, 0] if len(rows) else np.zeros(0)
+class SeriesStats:
+    """What the summary needs from the time series, accumulated block by block, so a run of any
+    length and fleet size keeps O(vehicles) numbers instead of its table (a ResultsRecorder
+    observer).  The decay fit is least squares of log|err| on t from running means and
+    co-moments (Chan et al.'s pairwise merge), updated in chunks of CHUNK rows at fixed row
+    indices, so the result depends on the data only, never on how the rows were handed over."""
+
+    CHUNK = 1024
+
+    def __init__(self, columns: Sequence[str], vehicles: Sequence[str], transient: float, floor: float = 1e-9):
+        col = {name: i for i, name in enumerate(columns)}
+        self.gamma = [v for v in vehicles if f"{v}.gamma" in col]
+        self.gamma_dot = [v for v in vehicles if f"{v}.gamma_dot" in col]
+        self.e_norm = [v for v in vehicles if f"{v}.e_norm" in col]
+        self._g = [col[f"{v}.gamma"] for v in self.gamma]
+        self._gd = [col[f"{v}.gamma_dot"] for v in self.gamma_dot]
+        self._e = [col[f"{v}.e_norm"] for v in self.e_norm]
+        self.transient, self.floor = transient, floor
+        self.count, self.last = 0, None                       # rows seen, the last row
+        self.pf_max = np.full(len(self._e), -np.inf)         # max e_norm for t >= transient
+        self.any_after = False
+        pairs = max(len(self._g) - 1, 0)                      # (first, b) for every other b
+        self._n, self._mt, self._my, self._m2t, self._cty = (np.zeros(pairs) for _ in range(5))
+        self._pending: list[np.ndarray] = []                  # [t, gammas] rows of the open chunk
+        self._pending_rows = 0
+
+    def update(self, rows: np.ndarray) -> None:
+        if not len(rows):
+            return
+        self.count += len(rows)
+        self.last = np.array(rows[-1], dtype=float)
+        after = rows[:, 0] >= self.transient
+        if after.any() and self._e:
+            self.any_after = True
+            self.pf_max = np.maximum(self.pf_max, rows[after][:, self._e].max(axis=0))   # NaN stays NaN
+        if len(self._g) > 1:
+            part = rows[:, [0, *self._g]]
+            while len(part):
+                take = min(self.CHUNK - self._pending_rows, len(part))
+                self._pending.append(part[:take])
+                self._pending_rows += take
+                part = part[take:]
+                if self._pending_rows == self.CHUNK:
+                    self._fit_chunk()
+
+    def _fit_chunk(self) -> None:
+        if not self._pending_rows:
+            return
+        chunk = np.concatenate(self._pending)
+        self._pending, self._pending_rows = [], 0
+        t = chunk[:, :1]
+        err = np.abs(chunk[:, 1:2] - chunk[:, 2:])            # first - b, per pair
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mask = (t >= self.transient) & (err > self.floor)
+            y = np.where(mask, np.log(np.where(mask, err, 1.0)), 0.0)
+        n_b = mask.sum(axis=0).astype(float)
+        tt = np.broadcast_to(t, mask.shape)
+        safe = np.maximum(n_b, 1.0)
+        mt_b = np.where(mask, tt, 0.0).sum(axis=0) / safe
+        my_b = y.sum(axis=0) / safe
+        m2t_b = np.where(mask, (tt - mt_b) ** 2, 0.0).sum(axis=0)
+        cty_b = np.where(mask, (tt - mt_b) * (y - my_b), 0.0).sum(axis=0)
+        n = self._n + n_b
+        frac = np.divide(n_b, n, out=np.zeros_like(n), where=n > 0)
+        dt, dy = mt_b - self._mt, my_b - self._my
+        self._m2t += m2t_b + dt * dt * self._n * frac
+        self._cty += cty_b + dt * dy * self._n * frac
+        self._mt += dt * frac
+        self._my += dy * frac
+        self._n = n
+
+    def decay_rates(self) -> dict[str, float | None]:
+        """-slope of log|gamma_first - gamma_b| against t, as decay_rate() fits it."""
+        self._fit_chunk()
+        first = self.gamma[0] if self.gamma else None
+        return {f"{first}-{b}": (None if self._n[i] < 10 else float(-self._cty[i] / self._m2t[i]))
+                for i, b in enumerate(self.gamma[1:])}
+
+
+def summarize(columns: Sequence[str], rows: np.ndarray, vehicles: Sequence[str], *, transient: float,
+              **kwargs) -> dict:
+    """summary.json from a whole table (the streaming SeriesStats fed at once)."""
+    stats = SeriesStats(columns, vehicles, transient)
+    stats.update(np.asarray(rows, dtype=float).reshape(len(rows), len(columns)))
+    return summarize_stats(stats, vehicles, transient=transient, **kwargs)
+
+
+def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_L: float, tau: float,
+                    law: str, transient: float, plan: NetworkPlan, step: float, messages: Mapping[str, int],
+                    wall_time: float, steps: int, status: str, error: str | None = None) -> dict:
+    last = stats.last
     out: dict = {"status": status, "error": error, "steps": steps,
-                 "simulated_time": float(t[-1]) if len(t) else 0.0,
+                 "simulated_time": float(last[0]) if stats.count else 0.0,
                  "wall_time": wall_time, "vehicles": list(vehicles),
                  "law": law, "k": k, "v_L": v_L, "tau": tau,
                  "v_L_star": delayed_speed(v_L, k, tau), "messages": dict(messages)}
-    if not len(t):
+    if not stats.count:
         return out
-    gamma = {v: rows[:, col[f"{v}.gamma"]] for v in vehicles if f"{v}.gamma" in col}
+    gamma = {v: last[i] for v, i in zip(stats.gamma, stats._g)}
     final: dict = {}
     for a, b in itertools.combinations(gamma, 2):
-        final[f"{a}-{b}"] = float(gamma[a][-1] - gamma[b][-1])
+        final[f"{a}-{b}"] = float(gamma[a] - gamma[b])
     out["final_coordination_errors"] = final
     out["max_final_coordination_error"] = max((abs(v) for v in final.values()), default=0.0)
-    out["final_gamma_dot"] = {v: float(rows[-1, col[f"{v}.gamma_dot"]]) for v in vehicles
-                              if f"{v}.gamma_dot" in col}
-    after = t >= transient
+    out["final_gamma_dot"] = {v: float(last[i]) for v, i in zip(stats.gamma_dot, stats._gd)}
     out["transient"] = transient
-    out["max_pf_error_after_transient"] = {v: float(rows[after, col[f"{v}.e_norm"]].max())
-                                           for v in vehicles if f"{v}.e_norm" in col and after.any()}
-    n_steps = len(t) - 1
+    out["max_pf_error_after_transient"] = ({v: float(m) for v, m in zip(stats.e_norm, stats.pf_max)}
+                                           if stats.any_after else {})
+    n_steps = stats.count - 1
     # The theory's graph sequence and edge rule (an edge needs both directions up), so this
     # is the connected fraction of theory.json for a run that completed.
     frac = connected_fraction(plan, list(vehicles), max(n_steps, 1), step)
     out["graph_connected_fraction"] = frac
-    first = next(iter(gamma), None)
     out["coordination_decay"] = {
-        "measured_rate": {f"{first}-{b}": decay_rate(t, gamma[first] - gamma[b], transient)
-                          for b in gamma if b != first},
+        "measured_rate": stats.decay_rates(),
         # On the paper's path graph with every link switching together, gamma_13 obeys
         # gamma_13' = -k gamma_13 while links are up and is frozen while they are down:
         # its mean decay rate is exactly k times the connected fraction (docs/theory.md,
         # "The decay of gamma_13 during outages").
         "predicted_mean_rate": k * frac,
     }
-    out["final_time"] = float(t[-1])
-    if any(math.isnan(x) for x in rows[-1]):
+    out["final_time"] = float(last[0])
+    if any(math.isnan(x) for x in last):
         out["status"] = "failed" if status == "completed" else status
     return out

@@ -1,19 +1,33 @@
-"""Results written as the run goes, flushed often, so a failed run keeps what it computed.
+"""Results written as the run goes, in blocks, so memory stays bounded and a failed run keeps what
+it computed.
 
 results.csv: `time`, then one column per recorded signal `<instance>.<variable>`.
 network.csv: one row per message and directed link.
-Floats are written with repr(): the shortest text that reads back to the same double,
-so two runs can be compared value for value.
+Floats are written as repr() writes them: the shortest text that reads back to the same double,
+so two runs can be compared value for value (and results.csv stays byte-identical however it is
+produced).
+
+The hot path (`ResultsRecorder.append`) only copies a row into a preallocated block; a block is
+formatted at once when it is full or when `flush_seconds` have passed (cosim/engine/csvformat.py:
+repr's text, four times faster than repr per float), handed to the observers (the streaming
+summary) and, for Parquet, written as a row group.  `every` keeps rows k % every == 0 and the last
+row on disk; observers always see every row.
 """
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Sequence, TextIO
+from typing import Callable, Sequence, TextIO
 
 import numpy as np
 
+from .csvformat import format_rows
+
 NETWORK_HEADER = "send_time,src,dst,value,status,delivery_time\n"
+FORMATS = ("csv", "parquet")
+BLOCK_VALUES = 1 << 17   # values per block (1 MiB): the unit of formatting and of a Parquet row group
+
+Observer = Callable[[np.ndarray], None]   # gets each block of rows (every row, in order, read-only)
 
 
 class _FlushingWriter:
@@ -36,28 +50,171 @@ class _FlushingWriter:
             self._file.close()
 
 
-class ResultsRecorder:
-    """results.csv on disk plus the same rows in memory (for the summary)."""
+class _ParquetSink:
+    """results.parquet: one float64 column per recorded signal, a row group per block."""
 
-    def __init__(self, path: Path, columns: Sequence[str], capacity: int, flush_seconds: float = 0.5):
-        self.columns = ["time", *columns]
-        self._writer = _FlushingWriter(path, ",".join(self.columns) + "\n", flush_seconds)
-        self._rows = np.empty((max(capacity, 1), len(self.columns)))
-        self.count = 0
+    def __init__(self, path: Path, columns: Sequence[str]):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        self._pa = pa
+        self._schema = pa.schema([(c, pa.float64()) for c in columns])
+        self._writer = pq.ParquetWriter(path, self._schema)
 
-    def append(self, row: Sequence[float]) -> None:
-        if self.count == len(self._rows):  # more rows than planned: grow, never drop
-            self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
-        self._rows[self.count] = row
-        self.count += 1
-        self._writer.write(",".join(map(repr, row)) + "\n")
-
-    @property
-    def rows(self) -> np.ndarray:
-        return self._rows[: self.count]
+    def write(self, rows: np.ndarray) -> None:
+        if len(rows):
+            arrays = [self._pa.array(rows[:, j]) for j in range(rows.shape[1])]
+            self._writer.write_table(self._pa.Table.from_arrays(arrays, schema=self._schema))
 
     def close(self) -> None:
         self._writer.close()
+
+
+class ResultsRecorder:
+    """results.csv (and/or results.parquet beside it) written in blocks.
+
+    `every`: keep rows k % every == 0 and the last row on disk.  `keep`: the columns also held in
+    memory for `rows` (None: all, for short runs and tests; they grow with the run, so a long run
+    passes () and streams what it needs through `observers`, which see every block).
+    `capacity`: the number of rows expected (sizes the in-memory columns; more rows still fit).
+    """
+
+    def __init__(self, path: Path, columns: Sequence[str], capacity: int = 0, flush_seconds: float = 0.5, *,
+                 every: int = 1, formats: Sequence[str] = ("csv",), keep: Sequence[str] | None = None,
+                 observers: Sequence[Observer] = (), block_rows: int | None = None):
+        if every < 1:
+            raise ValueError(f"record every {every} rows: must be >= 1")
+        unknown = set(formats) - set(FORMATS)
+        if unknown or not formats:
+            raise ValueError(f"results formats {list(formats)}: choose from {', '.join(FORMATS)}")
+        self.columns = ["time", *columns]
+        width = len(self.columns)
+        self.every, self.count = every, 0
+        self._flush_seconds, self._last_write = flush_seconds, time.monotonic()
+        self._block = np.empty((block_rows or min(1024, max(16, BLOCK_VALUES // width)), width))
+        self._filled = 0        # rows in the block
+        self._written = 0       # of those, rows already on disk (a timed flush writes part of a block)
+        self._last: np.ndarray | None = None
+        self._observers = list(observers)
+        path = Path(path)
+        self._csv = _FlushingWriter(path, ",".join(self.columns) + "\n", flush_seconds) if "csv" in formats else None
+        self._parquet = _ParquetSink(path.with_suffix(".parquet"), self.columns) if "parquet" in formats else None
+        index = {c: i for i, c in enumerate(self.columns)}
+        missing = [c for c in keep or () if c not in index]
+        if missing:
+            raise ValueError(f"keep: {', '.join(missing)} not among the recorded columns")
+        self.kept_columns = list(self.columns) if keep is None else list(dict.fromkeys(keep))
+        self._keep_idx = np.array([index[c] for c in self.kept_columns], dtype=int)
+        self._kept = np.empty((max(capacity, 1) if self.kept_columns else 0, len(self._keep_idx)))
+        self._kept_rows = 0
+        self._closed = False
+
+    def append(self, row: Sequence[float]) -> None:
+        self._block[self._filled] = row
+        self._filled += 1
+        self.count += 1
+        if self._filled == len(self._block):
+            self._end_block()
+        elif time.monotonic() - self._last_write > self._flush_seconds:
+            self._write(self._filled)
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The kept columns (`kept_columns`) of every row so far."""
+        if not len(self._keep_idx):
+            return np.empty((self.count, 0))
+        self._hand_over_partial()
+        return self._kept[: self.count]
+
+    @property
+    def last_row(self) -> np.ndarray | None:
+        if self._filled:
+            return self._block[self._filled - 1].copy()
+        return None if self._last is None else self._last.copy()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held for the rows: the block plus the kept columns."""
+        return self._block.nbytes + self._kept.nbytes
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            last_index = self.count - 1
+            last = self.last_row
+            self._end_block()
+            if last is not None and last_index % self.every:   # the last row, also when decimated
+                self._emit(last[None, :])
+        finally:
+            if self._csv is not None:
+                self._csv.close()
+            if self._parquet is not None:
+                self._parquet.close()
+
+    # -- blocks -------------------------------------------------------------------------
+    def _write(self, upto: int) -> None:
+        """Rows [written, upto) of the block to CSV (decimated); Parquet waits for the block."""
+        first = self.count - self._filled + self._written    # global index of the first one
+        rows = self._block[self._written: upto]
+        self._written = upto
+        self._last_write = time.monotonic()
+        if self._csv is not None and len(rows):
+            picked = _decimated(rows, first, self.every)
+            if len(picked):
+                self._csv.write(format_rows(picked))
+
+    def _end_block(self) -> None:
+        """The block is done (full, or the run ended): written, observed, kept; then reused."""
+        if not self._filled:
+            return
+        self._write(self._filled)
+        block = self._block[: self._filled]
+        first = self.count - self._filled
+        if self._parquet is not None:
+            self._parquet.write(_decimated(block, first, self.every))
+        block.flags.writeable = False
+        try:
+            for observe in self._observers:
+                observe(block)
+        finally:
+            block.flags.writeable = True
+        self._keep(block, first)
+        self._last = block[-1].copy()
+        self._filled = self._written = 0
+
+    def _emit(self, rows: np.ndarray) -> None:
+        if self._csv is not None:
+            self._csv.write(format_rows(rows))
+        if self._parquet is not None:
+            self._parquet.write(rows)
+
+    def _keep(self, block: np.ndarray, first: int) -> None:
+        skip = self._kept_rows - first        # rows `rows` already handed over mid-block
+        if skip > 0:
+            block, first = block[skip:], self._kept_rows
+        if not len(block) or not len(self._keep_idx):
+            return
+        need = first + len(block)
+        if need > len(self._kept):   # more rows than planned: grow, never drop
+            grown = np.empty((max(need, 2 * len(self._kept)), self._kept.shape[1]))
+            grown[: first] = self._kept[: first]
+            self._kept = grown
+        self._kept[first: need] = block[:, self._keep_idx]
+        self._kept_rows = need
+
+    def _hand_over_partial(self) -> None:
+        """`rows` asked for mid-block: copy the block's rows so far into the kept columns."""
+        if self._filled:
+            self._keep(self._block[: self._filled], self.count - self._filled)
+
+
+def _decimated(rows: np.ndarray, first: int, every: int) -> np.ndarray:
+    """The rows whose global index k (first, first + 1, ...) has k % every == 0."""
+    if every == 1:
+        return rows
+    start = (-first) % every
+    return rows[start::every]
 
 
 class NetworkLog:

@@ -75,26 +75,6 @@ def _prebuild(build_dir: Path, resolved: dict) -> None:
                 build_c_vehicle(build_dir / "external", _EXAMPLES[name])
 
 
-def decimate_csv(path: Path, every: int) -> None:
-    """Keep the header, every `every`-th row from t_0 and the last row."""
-    lines = path.read_text().splitlines(keepends=True)
-    header, rows = lines[:1], lines[1:]
-    kept = rows[::every]
-    if rows and (len(rows) - 1) % every:
-        kept.append(rows[-1])
-    path.write_text("".join(header + kept))
-
-
-def to_parquet(csv_path: Path) -> Path:
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-    table = pacsv.read_csv(csv_path)
-    target = csv_path.with_suffix(".parquet")
-    pq.write_table(table, target)
-    csv_path.unlink()
-    return target
-
-
 def _materialise(payload: CasePayload, folder: Path) -> tuple[Path, tuple[str, ...]]:
     scenario = folder / "scenario" / payload.scenario_name
     scenario.parent.mkdir(parents=True)
@@ -107,13 +87,7 @@ def _materialise(payload: CasePayload, folder: Path) -> tuple[Path, tuple[str, .
     return scenario, (*payload.overrides, *extra)
 
 
-def _collect(out: Path, payload: CasePayload) -> dict:
-    results = out / "results.csv"
-    if results.is_file():
-        if payload.record_every > 1:
-            decimate_csv(results, payload.record_every)
-        if payload.record_format == "parquet":
-            to_parquet(results)
+def _collect(out: Path) -> dict:
     return {name: zlib.compress((out / name).read_bytes(), 3) for name in CASE_FILES if (out / name).is_file()}
 
 
@@ -144,8 +118,12 @@ def run_case(payload: CasePayload) -> CaseResult:
         try:
             scenario, overrides = _materialise(payload, folder)
             _prebuild(build_dir, resolve(payload.scenario_text, overrides, scenario))
+            # The recorder decimates and writes Parquet as the run goes (bounded memory); the
+            # summary still sees every step.
             outcome = run_scenario(scenario, RunOptions(folder / "out", build_dir, overrides, progress=False,
-                                                        plots=False, run_id=f"sweep-{payload.case_id}"))
+                                                        plots=False, run_id=f"sweep-{payload.case_id}",
+                                                        record_every=payload.record_every,
+                                                        record_format=payload.record_format))
         except Exception as exc:   # bad input found on the worker, or a crash: a row with its error
             return CaseResult(payload.case_id, "error", f"{type(exc).__name__}: {exc}",
                               files={"error.txt": zlib.compress(traceback.format_exc().encode())})
@@ -154,4 +132,4 @@ def run_case(payload: CasePayload) -> CaseResult:
         theory = json.loads(theory_path.read_text()) if theory_path.is_file() else {}
         summary = outcome.summary
         return CaseResult(payload.case_id, summary["status"], summary.get("error"), summary, theory,
-                          _collect(out, payload))
+                          _collect(out))
