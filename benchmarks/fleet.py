@@ -30,3 +30,70 @@ def fleet_toml(n: int, stop_time: float, empty: bool, step: float = 0.1) -> str:
         lines += [f"[vehicles.{v}]", f"z0 = {z0!r}", f"init_x = {5.0 + 0.5 * j!r}",
                   f"init_y = {-8.0 - 2.0 * j!r}", f"init_z = {z0 + 4.0!r}", ""]
     return "\n".join(lines)
+
+
+# -- where a fleet run's time goes ------------------------------------------------------------
+CATEGORIES = (   # (category, path fragments of the code it covers), first match wins
+    ("physics", ("fmus/physics/",)),
+    ("FMU slaves (Python glue)", ("fmus/cpf_", "fmus/contract", "fmus/laws", "pythonfmu")),
+    ("FMI calls (cosim.fmi, fmpy)", ("cosim/fmi/", "fmpy")),
+    ("network (emulator, Zenoh)", ("network/", "zenoh")),
+    ("recording (recorder, CSV text)", ("cosim/engine/recorder", "cosim/engine/csvformat", "cosim/summary",
+                                        "pyarrow")),
+    ("master loop", ("cosim/engine/",)),
+)
+
+
+def _category(filename: str) -> str:
+    for name, fragments in CATEGORIES:
+        if any(f in filename for f in fragments):
+            return name
+    return "other"
+
+
+def profile_shares(stats) -> dict[str, float]:
+    """Seconds of own time per category from a pstats.Stats; a C builtin's time goes to the
+    category of the Python code that called it (cProfile keeps that per caller)."""
+    shares: dict[str, float] = {}
+    for (filename, _, _), (_, _, tottime, _, callers) in stats.stats.items():
+        if filename != "~":
+            shares[_category(filename)] = shares.get(_category(filename), 0.0) + tottime
+            continue
+        for (caller_file, _, _), (_, _, caller_tt, _) in callers.items():
+            cat = "other" if caller_file == "~" else _category(caller_file)
+            shares[cat] = shares.get(cat, 0.0) + caller_tt
+    return shares
+
+
+def _profile_child(scenario: str, build_dir: str, out: str) -> None:
+    """Run the scenario in this process with cProfile on around the stepping loop only; print
+    {category: seconds} as JSON and leave without finalisers (pythonfmu, see cosim/cli.py)."""
+    import cProfile
+    import json
+    import os
+    import pstats
+    import sys
+    from pathlib import Path
+
+    import cosim.run as run
+    prof = cProfile.Profile()
+
+    def drive(driver) -> None:
+        with run._stop_on_sigint(driver):
+            driver.setup()
+            prof.enable()
+            try:
+                driver.run()
+            finally:
+                prof.disable()
+    run._drive = drive
+    outcome = run.run_scenario(Path(scenario), run.RunOptions(Path(out), Path(build_dir), progress=False, plots=False))
+    shares = profile_shares(pstats.Stats(prof))
+    print(json.dumps({"shares": shares, "status": outcome.summary["status"]}))
+    sys.stdout.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    import sys
+    _profile_child(*sys.argv[1:4])

@@ -6,13 +6,18 @@ Part 1 runs --cases cases of the paper scenario (--stop-time s each, a delay axi
 Both sides run warm (FMUs built, physics compiled) and are timed in this run; the ratio is the
 figure (target >= 1.8 on 2 cores).
 Part 2 runs ring fleets of --fleets vehicles (benchmarks/fleet.py, --fleet-time s) with `cpf run`,
-each in its own process, and prints wall time per vehicle and step and the process's peak RSS.
+each in its own process, and prints wall time per vehicle and step and the process's peak RSS
+(--before REV: the same fleets with the code at REV too, from a temporary git worktree, each size
+right after this code's run), then where a --profile N vehicle run's stepping loop spends its time
+(cProfile: physics, FMU slaves, FMI calls, network, recording, master loop).
 
     .venv/bin/python benchmarks/sweep.py [--cases 8] [--stop-time 300] [--fleets 3,10,30,100]
+        [--fleet-time 50] [--skip 1|2] [--before REV] [--profile 100]
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -91,9 +96,9 @@ def _on_cluster(payloads, workers: int) -> float:
     return elapsed
 
 
-def _run_measured(cmd: list[str], out: Path) -> tuple[float, int]:
+def _run_measured(cmd: list[str], out: Path, cwd: Path = ROOT) -> tuple[float, int]:
     """(the run's own wall time from summary.json, the process's peak RSS in bytes)."""
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"{' '.join(cmd[-8:])} failed:\n{proc.stderr.read().decode()}")
@@ -101,21 +106,64 @@ def _run_measured(cmd: list[str], out: Path) -> tuple[float, int]:
     return wall, usage.ru_maxrss * 1024   # Linux: kB
 
 
-def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1) -> None:
+def _fleet_run(tree: Path, build_dir: Path, scenario: Path, out: Path) -> tuple[float, int]:
+    cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", str(scenario),
+           "--out", str(out), "--no-plots", "--no-progress"]
+    return _run_measured(cmd, out, cwd=tree)
+
+
+def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1, before: str | None = None) -> None:
+    """Each fleet size with this code (and, with `before`, the code at that git revision right
+    after it, from a temporary worktree with its own build folder): both timed in this run."""
     print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process")
-    print("  vehicles   run wall [s]   us per vehicle and step   peak RSS [MiB]")
-    base = None
-    with tempfile.TemporaryDirectory() as tmp:
+    print("  vehicles   code     run wall [s]   us per vehicle and step   peak RSS [MiB]")
+    with tempfile.TemporaryDirectory() as tmp, _worktree(before, Path(tmp)) as old_tree:
+        trees = [("this", ROOT, build_dir)] + ([(before[:10], old_tree, Path(tmp) / "build-before")] if before else [])
+        base: dict[str, float] = {}
         for n in fleets:
             scenario = Path(tmp) / f"ring-{n}.toml"
             scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
-            out = Path(tmp) / f"out-{n}"
-            cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", str(scenario),
-                   "--out", str(out), "--no-plots", "--no-progress"]
-            wall, rss = _run_measured(cmd, out)
-            per = 1e6 * wall / (n * round(stop_time / step))
-            base = base or per
-            print(f"  {n:8d}   {wall:12.2f}   {per:10.1f} ({per / base:4.2f}x of {fleets[0]})   {rss / 2**20:10.0f}")
+            if n == fleets[0]:   # builds (the old tree's FMUs) and warms, outside the timings
+                for _, tree, build in trees:
+                    _fleet_run(tree, build, scenario, Path(tmp) / f"warm-{tree.name}")
+            for label, tree, build in trees:
+                wall, rss = _fleet_run(tree, build, scenario, Path(tmp) / f"out-{label}-{n}")
+                per = 1e6 * wall / (n * round(stop_time / step))
+                base.setdefault(label, per)
+                print(f"  {n:8d}   {label:<6}   {wall:12.2f}   {per:10.1f} ({per / base[label]:4.2f}x of {fleets[0]})"
+                      f"   {rss / 2**20:10.0f}", flush=True)
+
+
+@contextlib.contextmanager
+def _worktree(rev: str | None, folder: Path):
+    if rev is None:
+        yield None
+        return
+    tree = folder / "before"
+    subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True, capture_output=True)
+    try:
+        yield tree
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=True)
+
+
+def profile(build_dir: Path, n: int, stop_time: float, step: float = 0.1) -> None:
+    """Where an n-vehicle ring fleet's stepping loop spends its time (cProfile, own time per
+    category; the profiler slows Python calls, so the shares, not the seconds, are the figure)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = Path(tmp) / f"ring-{n}.toml"
+        scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
+        proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fleet.py"), str(scenario), str(build_dir),
+                               str(Path(tmp) / "out")], cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0 or not proc.stdout.strip():
+            raise SystemExit(f"profiled run failed:\n{proc.stderr}")
+        shares = json.loads(proc.stdout.strip().splitlines()[-1])["shares"]
+    total = sum(shares.values())
+    per = 1e6 * total / (n * round(stop_time / step))
+    print(f"profile: ring fleet of {n}, {stop_time:g} s, cProfile own time in the stepping loop "
+          f"({total:.2f} s, {per:.0f} us per vehicle and step under the profiler)")
+    for name, seconds in sorted(shares.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:<34} {100 * seconds / total:5.1f}%")
 
 
 def main() -> None:
@@ -127,11 +175,16 @@ def main() -> None:
     ap.add_argument("--fleet-time", type=float, default=50.0)
     ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "bench")
     ap.add_argument("--skip", choices=["1", "2"], help="skip a part")
+    ap.add_argument("--before", metavar="REV", help="part 2: also run the fleets with the code at this git revision")
+    ap.add_argument("--profile", type=int, default=100, metavar="N",
+                    help="part 2: profile a ring fleet of N vehicles (0: none)")
     args = ap.parse_args()
     if args.skip != "1":
         part1(args.build_dir, args.cases, args.stop_time, args.workers)
     if args.skip != "2":
-        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time)
+        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time, before=args.before)
+        if args.profile:
+            profile(args.build_dir, args.profile, args.fleet_time)
     sys.stdout.flush()
     os._exit(0)   # FMUs were loaded in this process (pythonfmu 0.7.0's exit-time fault, see cosim/cli.py)
 
