@@ -33,9 +33,10 @@ def fleet_toml(n: int, stop_time: float, empty: bool, step: float = 0.1) -> str:
 
 
 # -- where a fleet run's time goes ------------------------------------------------------------
-CATEGORIES = (   # (category, path fragments of the code it covers), first match wins
-    ("physics", ("fmus/physics/",)),
-    ("FMU slaves (Python glue)", ("fmus/cpf_", "fmus/contract", "fmus/laws", "pythonfmu")),
+CATEGORIES = (   # (category, path fragments of the code it covers), first match wins; an FMU runs
+    # its own copy of fmus/ from the extracted FMU's resources/ (cpf_physics/, cpf_auv.py, ...)
+    ("physics", ("fmus/physics/", "resources/cpf_physics/", "numba", "llvmlite")),
+    ("FMU slaves (Python glue)", ("fmus/cpf_", "fmus/contract", "fmus/laws", "resources/", "pythonfmu")),
     ("FMI calls (cosim.fmi, fmpy)", ("cosim/fmi/", "fmpy")),
     ("network (emulator, Zenoh)", ("network/", "zenoh")),
     ("recording (recorder, CSV text)", ("cosim/engine/recorder", "cosim/engine/csvformat", "cosim/summary",
@@ -96,4 +97,6 @@ def _profile_child(scenario: str, build_dir: str, out: str) -> None:
 
 if __name__ == "__main__":
     import sys
+    from pathlib import Path
+    sys.path[0] = str(Path(__file__).resolve().parents[1])   # not benchmarks/: network.py is there
     _profile_child(*sys.argv[1:4])
