@@ -66,37 +66,45 @@ def profile_shares(stats) -> dict[str, float]:
     return shares
 
 
-def _profile_child(scenario: str, build_dir: str, out: str) -> None:
-    """Run the scenario in this process with cProfile on around the stepping loop only; print
-    {category: seconds} as JSON and leave without finalisers (pythonfmu, see cosim/cli.py)."""
+def _child(mode: str, tree: str, scenario: str, build_dir: str, out: str) -> None:
+    """Run the scenario as `cpf run` does (run_scenario, in this process, with the code of
+    `tree`), timing the set-up (FMUs instantiated and initialised) and the stepping loop apart;
+    mode "profile" also runs cProfile around the loop.  Prints one JSON line, then leaves without
+    finalisers (pythonfmu, see cosim/cli.py)."""
     import cProfile
     import json
     import os
     import pstats
     import sys
+    import time
     from pathlib import Path
 
+    sys.path[0] = tree
     import cosim.run as run
-    prof = cProfile.Profile()
+    prof, times = cProfile.Profile(), {}
 
     def drive(driver) -> None:
         with run._stop_on_sigint(driver):
+            t0 = time.perf_counter()
             driver.setup()
-            prof.enable()
+            t1 = time.perf_counter()
+            if mode == "profile":
+                prof.enable()
             try:
                 driver.run()
             finally:
                 prof.disable()
+                times.update(setup_s=t1 - t0, loop_s=time.perf_counter() - t1)
     run._drive = drive
     outcome = run.run_scenario(Path(scenario), run.RunOptions(Path(out), Path(build_dir), progress=False, plots=False))
-    shares = profile_shares(pstats.Stats(prof))
-    print(json.dumps({"shares": shares, "status": outcome.summary["status"]}))
+    result = {**times, "wall_s": outcome.summary["wall_time"], "status": outcome.summary["status"]}
+    if mode == "profile":
+        result["shares"] = profile_shares(pstats.Stats(prof))
+    print(json.dumps(result))
     sys.stdout.flush()
     os._exit(0)
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":   # python benchmarks/fleet.py time|profile TREE SCENARIO BUILD_DIR OUT
     import sys
-    from pathlib import Path
-    sys.path[0] = str(Path(__file__).resolve().parents[1])   # not benchmarks/: network.py is there
-    _profile_child(*sys.argv[1:4])
+    _child(*sys.argv[1:6])

@@ -96,27 +96,30 @@ def _on_cluster(payloads, workers: int) -> float:
     return elapsed
 
 
-def _run_measured(cmd: list[str], out: Path, cwd: Path = ROOT) -> tuple[float, int]:
-    """(the run's own wall time from summary.json, the process's peak RSS in bytes)."""
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"{' '.join(cmd[-8:])} failed:\n{proc.stderr.read().decode()}")
-    wall = json.loads((out / "summary.json").read_text())["wall_time"]
-    return wall, usage.ru_maxrss * 1024   # Linux: kB
-
-
-def _fleet_run(tree: Path, build_dir: Path, scenario: Path, out: Path) -> tuple[float, int]:
-    cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", str(scenario),
-           "--out", str(out), "--no-plots", "--no-progress"]
-    return _run_measured(cmd, out, cwd=tree)
+def _fleet_child(mode: str, tree: Path, build_dir: Path, scenario: Path, out: Path) -> tuple[dict, int]:
+    """A fleet run in its own process (benchmarks/fleet.py, run_scenario as `cpf run` calls it,
+    the code of `tree`): ({setup_s, loop_s, wall_s, ...}, the process's peak RSS in bytes)."""
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "fleet.py"), mode, str(tree), str(scenario), str(build_dir),
+           str(out)]
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, cwd=tree, stdout=subprocess.PIPE, stderr=err)
+        stdout = proc.stdout.read()
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0 or not stdout.strip():
+            err.seek(0)
+            raise SystemExit(f"fleet run {scenario.name} failed:\n{err.read().decode()}")
+    return json.loads(stdout.decode().strip().splitlines()[-1]), usage.ru_maxrss * 1024   # Linux: kB
 
 
 def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1, before: str | None = None) -> None:
     """Each fleet size with this code (and, with `before`, the code at that git revision right
-    after it, from a temporary worktree with its own build folder): both timed in this run."""
+    after it, from a temporary worktree with its own build folder): both timed in this run.
+    The per vehicle and step figure is the stepping loop's (the run wall of summary.json also
+    holds the set-up: the Zenoh session, instantiating and initialising every FMU)."""
     print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process")
-    print("  vehicles   code     run wall [s]   us per vehicle and step   peak RSS [MiB]")
+    print("  vehicles   code         set-up [s]  loop [s]  run wall [s]   loop us per vehicle and step   peak RSS [MiB]")
+    steps = round(stop_time / step)
     with tempfile.TemporaryDirectory() as tmp, _worktree(before, Path(tmp)) as old_tree:
         trees = [("this", ROOT, build_dir)] + ([(before[:10], old_tree, Path(tmp) / "build-before")] if before else [])
         base: dict[str, float] = {}
@@ -124,14 +127,14 @@ def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.
             scenario = Path(tmp) / f"ring-{n}.toml"
             scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
             if n == fleets[0]:   # builds (the old tree's FMUs) and warms, outside the timings
-                for _, tree, build in trees:
-                    _fleet_run(tree, build, scenario, Path(tmp) / f"warm-{tree.name}")
+                for label, tree, build in trees:
+                    _fleet_child("time", tree, build, scenario, Path(tmp) / f"warm-{label}")
             for label, tree, build in trees:
-                wall, rss = _fleet_run(tree, build, scenario, Path(tmp) / f"out-{label}-{n}")
-                per = 1e6 * wall / (n * round(stop_time / step))
+                r, rss = _fleet_child("time", tree, build, scenario, Path(tmp) / f"out-{label}-{n}")
+                per = 1e6 * r["loop_s"] / (n * steps)
                 base.setdefault(label, per)
-                print(f"  {n:8d}   {label:<6}   {wall:12.2f}   {per:10.1f} ({per / base[label]:4.2f}x of {fleets[0]})"
-                      f"   {rss / 2**20:10.0f}", flush=True)
+                print(f"  {n:8d}   {label:<10}   {r['setup_s']:9.2f}  {r['loop_s']:8.2f}  {r['wall_s']:12.2f}   "
+                      f"{per:10.1f} ({per / base[label]:4.2f}x of {fleets[0]})          {rss / 2**20:10.0f}", flush=True)
 
 
 @contextlib.contextmanager
@@ -153,11 +156,8 @@ def profile(build_dir: Path, n: int, stop_time: float, step: float = 0.1) -> Non
     with tempfile.TemporaryDirectory() as tmp:
         scenario = Path(tmp) / f"ring-{n}.toml"
         scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
-        proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fleet.py"), str(scenario), str(build_dir),
-                               str(Path(tmp) / "out")], cwd=ROOT, capture_output=True, text=True)
-        if proc.returncode != 0 or not proc.stdout.strip():
-            raise SystemExit(f"profiled run failed:\n{proc.stderr}")
-        shares = json.loads(proc.stdout.strip().splitlines()[-1])["shares"]
+        result, _ = _fleet_child("profile", ROOT, build_dir, scenario, Path(tmp) / "out")
+        shares = result["shares"]
     total = sum(shares.values())
     per = 1e6 * total / (n * round(stop_time / step))
     print(f"profile: ring fleet of {n}, {stop_time:g} s, cProfile own time in the stepping loop "
