@@ -112,12 +112,14 @@ def _fleet_child(mode: str, tree: Path, build_dir: Path, scenario: Path, out: Pa
     return json.loads(stdout.decode().strip().splitlines()[-1]), usage.ru_maxrss * 1024   # Linux: kB
 
 
-def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1, before: str | None = None) -> None:
+def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1, before: str | None = None,
+          repeat: int = 3) -> None:
     """Each fleet size with this code (and, with `before`, the code at that git revision right
     after it, from a temporary worktree with its own build folder): both timed in this run.
     The per vehicle and step figure is the stepping loop's (the run wall of summary.json also
-    holds the set-up: the Zenoh session, instantiating and initialising every FMU)."""
-    print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process")
+    holds the set-up: the Zenoh session, instantiating and initialising every FMU); each run
+    `repeat` times, interleaved, and the fastest loop kept (the machine is shared and noisy)."""
+    print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process, best of {repeat}")
     print("  vehicles   code         set-up [s]  loop [s]  run wall [s]   loop us per vehicle and step   peak RSS [MiB]")
     steps = round(stop_time / step)
     with tempfile.TemporaryDirectory() as tmp, _worktree(before, Path(tmp)) as old_tree:
@@ -129,8 +131,16 @@ def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.
             if n == fleets[0]:   # builds (the old tree's FMUs) and warms, outside the timings
                 for label, tree, build in trees:
                     _fleet_child("time", tree, build, scenario, Path(tmp) / f"warm-{label}")
-            for label, tree, build in trees:
-                r, rss = _fleet_child("time", tree, build, scenario, Path(tmp) / f"out-{label}-{n}")
+            best: dict[str, dict] = {}
+            peak: dict[str, int] = {}
+            for _ in range(repeat):
+                for label, tree, build in trees:
+                    r, rss = _fleet_child("time", tree, build, scenario, Path(tmp) / f"out-{label}-{n}")
+                    if label not in best or r["loop_s"] < best[label]["loop_s"]:
+                        best[label] = r
+                    peak[label] = max(rss, peak.get(label, 0))
+            for label, _, _ in trees:
+                r, rss = best[label], peak[label]
                 per = 1e6 * r["loop_s"] / (n * steps)
                 base.setdefault(label, per)
                 print(f"  {n:8d}   {label:<10}   {r['setup_s']:9.2f}  {r['loop_s']:8.2f}  {r['wall_s']:12.2f}   "
@@ -176,13 +186,15 @@ def main() -> None:
     ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "bench")
     ap.add_argument("--skip", choices=["1", "2"], help="skip a part")
     ap.add_argument("--before", metavar="REV", help="part 2: also run the fleets with the code at this git revision")
+    ap.add_argument("--repeat", type=int, default=3, help="part 2: runs of each fleet, the fastest kept")
     ap.add_argument("--profile", type=int, default=100, metavar="N",
                     help="part 2: profile a ring fleet of N vehicles (0: none)")
     args = ap.parse_args()
     if args.skip != "1":
         part1(args.build_dir, args.cases, args.stop_time, args.workers)
     if args.skip != "2":
-        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time, before=args.before)
+        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time, before=args.before,
+              repeat=args.repeat)
         if args.profile:
             profile(args.build_dir, args.profile, args.fleet_time)
     sys.stdout.flush()
