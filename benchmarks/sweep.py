@@ -6,13 +6,18 @@ Part 1 runs --cases cases of the paper scenario (--stop-time s each, a delay axi
 Both sides run warm (FMUs built, physics compiled) and are timed in this run; the ratio is the
 figure (target >= 1.8 on 2 cores).
 Part 2 runs ring fleets of --fleets vehicles (benchmarks/fleet.py, --fleet-time s) with `cpf run`,
-each in its own process, and prints wall time per vehicle and step and the process's peak RSS.
+each in its own process, and prints wall time per vehicle and step and the process's peak RSS
+(--before REV: the same fleets with the code at REV too, from a temporary git worktree, each size
+right after this code's run), then where a --profile N vehicle run's stepping loop spends its time
+(cProfile: physics, FMU slaves, FMI calls, network, recording, master loop).
 
     .venv/bin/python benchmarks/sweep.py [--cases 8] [--stop-time 300] [--fleets 3,10,30,100]
+        [--fleet-time 50] [--skip 1|2] [--before REV] [--profile 100]
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -92,31 +97,84 @@ def _on_cluster(payloads, workers: int) -> float:
     return elapsed
 
 
-def _run_measured(cmd: list[str], out: Path) -> tuple[float, int]:
-    """(the run's own wall time from summary.json, the process's peak RSS in bytes)."""
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"{' '.join(cmd[-8:])} failed:\n{proc.stderr.read().decode()}")
-    wall = json.loads((out / "summary.json").read_text())["wall_time"]
-    return wall, usage.ru_maxrss * 1024   # Linux: kB
+def _fleet_child(mode: str, tree: Path, build_dir: Path, scenario: Path, out: Path) -> tuple[dict, int]:
+    """A fleet run in its own process (benchmarks/fleet.py, run_scenario as `cpf run` calls it,
+    the code of `tree`): ({setup_s, loop_s, wall_s, ...}, the process's peak RSS in bytes)."""
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "fleet.py"), mode, str(tree), str(scenario), str(build_dir),
+           str(out)]
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, cwd=tree, stdout=subprocess.PIPE, stderr=err)
+        stdout = proc.stdout.read()
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0 or not stdout.strip():
+            err.seek(0)
+            raise SystemExit(f"fleet run {scenario.name} failed:\n{err.read().decode()}")
+    return json.loads(stdout.decode().strip().splitlines()[-1]), usage.ru_maxrss * 1024   # Linux: kB
 
 
-def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1) -> None:
-    print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process")
-    print("  vehicles   run wall [s]   us per vehicle and step   peak RSS [MiB]")
-    base = None
-    with tempfile.TemporaryDirectory() as tmp:
+def part2(build_dir: Path, fleets: list[int], stop_time: float, step: float = 0.1, before: str | None = None,
+          repeat: int = 3) -> None:
+    """Each fleet size with this code (and, with `before`, the code at that git revision right
+    after it, from a temporary worktree with its own build folder): both timed in this run.
+    The per vehicle and step figure is the stepping loop's (the run wall of summary.json also
+    holds the set-up: the Zenoh session, instantiating and initialising every FMU); each run
+    `repeat` times, interleaved, and the fastest loop kept (the machine is shared and noisy)."""
+    print(f"part 2: ring fleets, {stop_time:g} s at h = {step:g} s, each in its own process, best of {repeat}")
+    print("  vehicles   code         set-up [s]  loop [s]  run wall [s]   loop us per vehicle and step   peak RSS [MiB]")
+    steps = round(stop_time / step)
+    with tempfile.TemporaryDirectory() as tmp, _worktree(before, Path(tmp)) as old_tree:
+        trees = [("this", ROOT, build_dir)] + ([(before[:10], old_tree, Path(tmp) / "build-before")] if before else [])
+        base: dict[str, float] = {}
         for n in fleets:
             scenario = Path(tmp) / f"ring-{n}.toml"
             scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
-            out = Path(tmp) / f"out-{n}"
-            cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "run", str(scenario),
-                   "--out", str(out), "--no-plots", "--no-progress"]
-            wall, rss = _run_measured(cmd, out)
-            per = 1e6 * wall / (n * round(stop_time / step))
-            base = base or per
-            print(f"  {n:8d}   {wall:12.2f}   {per:10.1f} ({per / base:4.2f}x of {fleets[0]})   {rss / 2**20:10.0f}")
+            if n == fleets[0]:   # builds (the old tree's FMUs) and warms, outside the timings
+                for label, tree, build in trees:
+                    _fleet_child("time", tree, build, scenario, Path(tmp) / f"warm-{label}")
+            best: dict[str, dict] = {}
+            peak: dict[str, int] = {}
+            for _ in range(repeat):
+                for label, tree, build in trees:
+                    r, rss = _fleet_child("time", tree, build, scenario, Path(tmp) / f"out-{label}-{n}")
+                    if label not in best or r["loop_s"] < best[label]["loop_s"]:
+                        best[label] = r
+                    peak[label] = max(rss, peak.get(label, 0))
+            for label, _, _ in trees:
+                r, rss = best[label], peak[label]
+                per = 1e6 * r["loop_s"] / (n * steps)
+                base.setdefault(label, per)
+                print(f"  {n:8d}   {label:<10}   {r['setup_s']:9.2f}  {r['loop_s']:8.2f}  {r['wall_s']:12.2f}   "
+                      f"{per:10.1f} ({per / base[label]:4.2f}x of {fleets[0]})          {rss / 2**20:10.0f}", flush=True)
+
+
+@contextlib.contextmanager
+def _worktree(rev: str | None, folder: Path):
+    if rev is None:
+        yield None
+        return
+    tree = folder / "before"
+    subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True, capture_output=True)
+    try:
+        yield tree
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=True)
+
+
+def profile(build_dir: Path, n: int, stop_time: float, step: float = 0.1) -> None:
+    """Where an n-vehicle ring fleet's stepping loop spends its time (cProfile, own time per
+    category; the profiler slows Python calls, so the shares, not the seconds, are the figure)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = Path(tmp) / f"ring-{n}.toml"
+        scenario.write_text(fleet_toml(n, stop_time, empty=False, step=step))
+        result, _ = _fleet_child("profile", ROOT, build_dir, scenario, Path(tmp) / "out")
+        shares = result["shares"]
+    total = sum(shares.values())
+    per = 1e6 * total / (n * round(stop_time / step))
+    print(f"profile: ring fleet of {n}, {stop_time:g} s, cProfile own time in the stepping loop "
+          f"({total:.2f} s, {per:.0f} us per vehicle and step under the profiler)")
+    for name, seconds in sorted(shares.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:<34} {100 * seconds / total:5.1f}%")
 
 
 def main() -> None:
@@ -128,11 +186,18 @@ def main() -> None:
     ap.add_argument("--fleet-time", type=float, default=50.0)
     ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "bench")
     ap.add_argument("--skip", choices=["1", "2"], help="skip a part")
+    ap.add_argument("--before", metavar="REV", help="part 2: also run the fleets with the code at this git revision")
+    ap.add_argument("--repeat", type=int, default=3, help="part 2: runs of each fleet, the fastest kept")
+    ap.add_argument("--profile", type=int, default=100, metavar="N",
+                    help="part 2: profile a ring fleet of N vehicles (0: none)")
     args = ap.parse_args()
     if args.skip != "1":
         part1(args.build_dir, args.cases, args.stop_time, args.workers)
     if args.skip != "2":
-        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time)
+        part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time, before=args.before,
+              repeat=args.repeat)
+        if args.profile:
+            profile(args.build_dir, args.profile, args.fleet_time)
     hard_exit(0)   # FMUs were loaded in this process (cosim/exit.py)
 
 
