@@ -262,7 +262,8 @@ def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_
     dyn = vehicle_instance(name)
     instances.append(InstanceSpec(name, path_follower_fmu, {"v_r": scn.v_L, **start}, feedthrough=True,
                                   feedthrough_outputs=frozenset(CONTRACT_INPUTS)))
-    instances.append(InstanceSpec(dyn, sv.fmu, dict(sv.parameters)))
+    instances.append(InstanceSpec(dyn, sv.fmu, dict(sv.parameters),
+                                  aliases={m.variable: f"contract {c}" for c, m in sv.mapping.items()}))
     for contract in CONTRACT_OUTPUTS:
         m = sv.mapping[contract]
         connections.append(Connection(dyn, m.variable, name, contract, m.scale, m.offset))

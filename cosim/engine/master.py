@@ -8,6 +8,10 @@ One macro step k (t_k = k h, an integer counter; time is never accumulated):
      (Gauss-Seidel: v_r(t_k) already sees gamma(t_k));
   4. the other instances get their inputs (Jacobi);
   5. record the row for t_k;  6. doStep(t_k, h) on every instance.
+Every value read (1, 3) and every value about to be set (3, 4) is checked for NaN and
+infinity, one sum per instance and step (a non-finite value makes the sum non-finite; the
+culprit is looked for only then): the run stops at t_k with a `NonFiniteValue` naming the
+instance and the variable, before the row of t_k is recorded.
 The master knows FMUs, connections and time; the network knows messages and links.
 It drives instances through the `FmuInstance` protocol, made by an instance factory
 (default: real FMUs, loaded from `extract_dir`; a test passes fakes).
@@ -19,11 +23,15 @@ never form a cycle.
 """
 from __future__ import annotations
 
+import ctypes
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Protocol, Sequence
 
-from ..fmi import FmuInstance, ModelInfo, instantiate, load_model
+import numpy as np
+
+from ..fmi import FmuError, FmuInstance, ModelInfo, instantiate, load_model
 from .grid import StepGrid
 from .system import InstanceSpec, RemoteGroup, System, feedthrough_order
 
@@ -42,6 +50,41 @@ def fmu_factory(extract_dir: Path, models: Mapping[Path, ModelInfo] | None = Non
             cache[path] = load_model(path, extract_dir)
         return instantiate(cache[path], spec.name)
     return make
+
+
+class NonFiniteValue(FmuError):
+    """A NaN or an infinity read from an FMU output or about to be set on an input: the run
+    stops at step `step` (t = step h), whose row is not recorded (the rows of t < step h are)."""
+
+    def __init__(self, instance: str, time: float, step: int, what: str):
+        self.step = step
+        kept = f"the {step} row{'s' if step != 1 else ''} of t < {time:.6g} s are kept" if step else "no row is kept"
+        super().__init__(instance, time, f"{what}; the run stops here, {kept}")
+
+
+def _where_not_finite(values: Sequence[float]) -> int | None:
+    """Index of the first NaN or infinity (None: all finite, e.g. a sum that overflowed)."""
+    for i, value in enumerate(values):
+        if not math.isfinite(value):
+            return i
+    return None
+
+
+class _FiniteCheck:
+    """One sum per call: NaN or inf in `values` makes it NaN or inf (s - s is then NaN, truthy;
+    0.0 otherwise). A ctypes buffer the getter hands back every step is summed through a
+    numpy view of it (made once), anything else with sum()."""
+    __slots__ = ("_buf", "_view")
+
+    def __init__(self):
+        self._buf, self._view = None, None
+
+    def bad(self, values) -> bool:
+        if values is not self._buf:
+            self._buf = values
+            self._view = np.ctypeslib.as_array(values) if isinstance(values, ctypes.Array) and len(values) else None
+        s = float(np.add.reduce(self._view)) if self._view is not None else sum(values)
+        return bool(s - s)
 
 
 class Network(Protocol):
@@ -107,6 +150,9 @@ class Master:
         # Read plan: per instance one getter; values land in self._cache[(name, var)].
         self._reads = [(name, [(name, var) for var in needed[name]], inst[name].real_getter(needed[name]))
                        for name in inst if needed[name]]
+        self._specs = {spec.name: spec for spec in sys_.instances}
+        self._checks = {name: (_FiniteCheck(), _FiniteCheck()) for name in inst}   # (reads, sets)
+        self._k = 0
         self._cache: dict[tuple[str, str], float] = {}
         self._ft_order = feedthrough_order(sys_)
         ft = set(self._ft_order)
@@ -114,6 +160,7 @@ class Master:
         # received from the network (subscriptions); valid flags only when they change.
         subs_of = {sub.instance: sub for sub in sys_.subscriptions}
         self._inputs = {}
+        self._set_names: dict[str, list[tuple[str, str]]] = {}   # (input, where its value comes from)
         for name in inst:
             conns = [c for c in sys_.connections if c.dst == name]
             sub = subs_of.get(name)
@@ -122,6 +169,8 @@ class Master:
                 continue
             setter = inst[name].real_setter([c.dst_var for c in conns] + [v for _, v, _ in slots])
             affine = [(c.scale, c.offset) for c in conns]
+            self._set_names[name] = ([(c.dst_var, f"{c.src}.{c.src_var}") for c in conns]
+                                     + [(v, f"the network (node {src})") for src, v, _ in slots])
             self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter,
                                   None if all(a == (1.0, 0.0) for a in affine) else affine)
         self._ft_reads = {r[0]: r for r in self._reads if r[0] in ft}
@@ -176,7 +225,10 @@ class Master:
 
     # -- the loop -----------------------------------------------------------------------
     def _read(self, name: str, keys: list[tuple[str, str]], getter) -> None:
-        self._cache.update(zip(keys, getter()))
+        values = getter()
+        if self._checks[name][0].bad(values):
+            self._not_finite(name, [var for _, var in keys], values, "output")
+        self._cache.update(zip(keys, values))
 
     def _set_inputs(self, name: str) -> None:
         sources, setter, affine = self._inputs[name]
@@ -185,11 +237,28 @@ class Master:
             values = [cache[s] for s in sources]
         else:
             values = [a * cache[s] + b for s, (a, b) in zip(sources, affine)]
-        setter(values + self._received[name])
+        values += self._received[name]
+        if self._checks[name][1].bad(values):
+            self._not_finite(name, [var for var, _ in self._set_names[name]], values, "input")
+        setter(values)
+
+    def _not_finite(self, name: str, variables: Sequence[str], values: Sequence[float], kind: str) -> None:
+        """Raise NonFiniteValue for the first non-finite value (nothing when the sum merely overflowed)."""
+        i = _where_not_finite(values)
+        if i is None:
+            return
+        k, spec = self._k, self._specs[name]
+        if kind == "input":
+            what = f"input {spec.describe(variables[i])} would be set to {values[i]!r} (from {self._set_names[name][i][1]})"
+        else:
+            what = (f"output {spec.describe(variables[i])} is {values[i]!r} "
+                    + ("after a doStep that returned OK" if k else "after initialisation"))
+        raise NonFiniteValue(name, k * self.options.step, k, what)
 
     def step_once(self, k: int) -> None:
         h, trace, cache = self.options.step, self.options.trace, self._cache
         t = k * h
+        self._k = k
         for name, names, getter in self._reads:
             self._read(name, names, getter)
             if trace:

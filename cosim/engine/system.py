@@ -19,9 +19,17 @@ class InstanceSpec:
     feedthrough: bool = False
     # Which outputs do (None: all of them, when feedthrough); the others are state outputs.
     feedthrough_outputs: frozenset[str] | None = None
+    # What else the application calls a variable (FMU name -> a label, e.g. "contract x"),
+    # said beside the FMU's own name in messages; the engine gives it no meaning.
+    aliases: Mapping[str, str] = field(default_factory=dict)
 
     def passes_through(self, output: str) -> bool:
         return self.feedthrough and (self.feedthrough_outputs is None or output in self.feedthrough_outputs)
+
+    def describe(self, variable: str) -> str:
+        """How messages name a variable: 'pos_n', or 'pos_n' (contract x) with a label."""
+        label = self.aliases.get(variable)
+        return f"'{variable}'" + (f" ({label})" if label else "")
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,10 @@ source (one `X(id, vr, "name", ROLE, start, "unit", "description")` entry per li
 references, names, start values, units and descriptions have a single source.  The vehicle
 plays a third party: ENU / body forward-port-up, attitude in degrees (see the C file's header).
 
+A faulty variant for tests: nan_after = t (seconds) compiles with -DCV_NAN_AFTER=t, so every
+output is NaN from simulation time t on while doStep keeps returning OK and accepts NaN inputs
+(CVehicleCS-nan-after-<t>.fmu; same model identifier and GUID).
+
 Usage:
     python -m fmus.external.build_c OUT_DIR [cs|me ...]
 
@@ -262,27 +266,31 @@ def fmi_headers_dir() -> Path:
     return d
 
 
-def fmu_path(out_dir: Path, kind: Kind) -> Path:
-    return Path(out_dir) / f"{MODEL_IDENTIFIERS[kind]}.fmu"
+def fmu_path(out_dir: Path, kind: Kind, nan_after: float | None = None) -> Path:
+    faulty = "" if nan_after is None else f"-nan-after-{float(nan_after):g}"
+    return Path(out_dir) / f"{MODEL_IDENTIFIERS[kind]}{faulty}.fmu"
 
 
-def is_current(out_dir: Path, kind: Kind) -> bool:
-    fmu = fmu_path(out_dir, kind)
+def is_current(out_dir: Path, kind: Kind, nan_after: float | None = None) -> bool:
+    fmu = fmu_path(out_dir, kind, nan_after)
     return fmu.exists() and fmu.stat().st_mtime > max(s.stat().st_mtime for s in SOURCES)
 
 
-def build_c_vehicle(out_dir: Path, kind: Kind) -> Path:
-    """Compile cvehicle.c as `kind` ("cs" or "me") and package it as out_dir/CVehicle{CS,ME}.fmu.
+def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None) -> Path:
+    """Compile cvehicle.c as `kind` ("cs" or "me") and package it as out_dir/CVehicle{CS,ME}.fmu
+    (nan_after: the faulty variant of the module docstring, outputs NaN from that time in s).
 
     Skipped when that .fmu is newer than the sources.  Raises RuntimeError with gcc's output
     when the compiler fails.
     """
     if kind not in MODEL_IDENTIFIERS:
         raise ValueError(f"kind must be 'cs' or 'me', not {kind!r}")
+    if nan_after is not None and not math.isfinite(nan_after):
+        raise ValueError(f"nan_after must be a finite time in s, not {nan_after!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu = fmu_path(out_dir, kind)
-    if is_current(out_dir, kind):
+    fmu = fmu_path(out_dir, kind, nan_after)
+    if is_current(out_dir, kind, nan_after):
         return fmu
     ident = MODEL_IDENTIFIERS[kind]
     gcc = shutil.which(os.environ.get("CC", "gcc"))
@@ -292,6 +300,7 @@ def build_c_vehicle(out_dir: Path, kind: Kind) -> Path:
         so = Path(tmp) / f"{ident}.so"
         cmd = [gcc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
                "-fvisibility=hidden", f"-DCVEHICLE_{kind.upper()}",
+               *([] if nan_after is None else [f"-DCV_NAN_AFTER={float(nan_after)!r}"]),
                f"-I{fmi_headers_dir()}", str(C_SOURCE), "-o", str(so), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
