@@ -275,3 +275,59 @@ def test_imports_are_fetched_before_the_inputs_they_feed_exports_after_their_rea
     assert step1 == [("get", "s"), ("export", "s", 1, [4.0]),
                      ("fetch", "far", 1), ("set", "ft", {"u": 10.0}), ("get", "ft"), ("export", "ft", 1, [20.0]),
                      ("set", "t", {"u": 10.0})]                    # fetched once for both inputs
+
+
+# -- non-finite values (NaN, inf) ------------------------------------------------------------
+
+def test_a_nan_output_stops_the_run_at_the_step_it_is_read_named_with_its_label():
+    """p's output turns NaN after the doStep of t = 0.2 (which 'returned OK'): the run stops at
+    t = 0.3, before that row is recorded and before the NaN reaches q."""
+    from cosim.engine.master import NonFiniteValue
+    p = InstanceSpec("p", Path("p.fmu"), {"x0": 1.0}, aliases={"y": "contract x"})
+    system = System((p, spec("q")), (Connection("p", "y", "q", "u"),), record=(("p", "y"), ("q", "y")))
+    master, fakes, rows, log = make_master(system, 1.0)
+    master.setup()
+    fakes["p"].on_step = lambda fake, t: setattr(fake, "x", math.nan) if t == pytest.approx(0.2) else None
+    with pytest.raises(NonFiniteValue) as info:
+        master.run()
+    err = info.value
+    assert (err.instance, err.step, err.time) == ("p", 3, pytest.approx(0.3))
+    assert "output 'y' (contract x) is nan" in str(err) and "at t = 0.3 s" in str(err)
+    assert "the 3 rows of t < 0.3 s are kept" in str(err)
+    assert [r[0] for r in rows.rows] == pytest.approx([0.0, 0.1, 0.2]) and master.steps_done == 3
+    assert all(math.isfinite(v) for e in log if e[0] == "set" for v in e[2].values())   # q never got it
+
+
+@pytest.mark.parametrize("bad", [math.inf, -math.inf])
+def test_infinite_start_outputs_stop_the_run_before_the_first_row(bad):
+    from cosim.engine.master import NonFiniteValue
+    system = System((spec("p", x0=bad),), record=(("p", "y"),))
+    master, fakes, rows, log = make_master(system, 1.0)
+    master.setup()
+    with pytest.raises(NonFiniteValue, match=r"output 'y' is -?inf after initialisation; the run stops here, "
+                                             r"no row is kept"):
+        master.run()
+    assert rows.rows == [] and master.steps_done == 0
+
+
+def test_a_routed_value_that_overflows_is_caught_before_it_is_set():
+    """Finite outputs, but the connection's scale makes the input infinite: caught at the set,
+    naming the input and where its value came from."""
+    from cosim.engine.master import NonFiniteValue
+    system = System((spec("p", x0=1e300), spec("q")), (Connection("p", "y", "q", "u", scale=1e10),),
+                    record=(("q", "y"),))
+    master, fakes, rows, log = make_master(system, 1.0)
+    master.setup()
+    with pytest.raises(NonFiniteValue, match=r"FMU instance 'q' at t = 0 s: input 'u' would be set to inf "
+                                             r"\(from p\.y\)"):
+        master.run()
+    assert not [e for e in log if e[0] == "set"]
+
+
+def test_large_finite_values_whose_sum_overflows_pass():
+    """The check sums the values: a sum that overflows is no error when every value is finite."""
+    system = System((spec("p", kind="mixed", x0=1.7e308, gain=1.0, bias=1.7e308),), record=(("p", "x"), ("p", "y")))
+    master, fakes, rows, log = make_master(system, 0.2)
+    master.setup()
+    master.run()
+    assert len(rows.rows) == 3 and rows.rows[0][1:] == [1.7e308, 1.7e308]

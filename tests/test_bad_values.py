@@ -1,0 +1,65 @@
+"""Bad values never pass silently: a co-simulation vehicle FMU whose outputs turn NaN at t = 5 s
+(its doStep still returns OK, and it accepts NaN inputs, as most FMUs do) stops the run at the
+step the NaN is read, naming the instance, the FMU's variable and its contract name, the time
+and the rows kept; summary.json says `failed`, the exit status is 1.
+
+The fixture is the C vehicle of fmus/external built with nan_after = 5 (-DCV_NAN_AFTER=5.0).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmus.external.build_c import build_c_vehicle
+from tests.conftest import ROOT
+
+STEP, NAN_AFTER = 0.02, 5.0   # the mixed fleet's step; the fixture's NaN time, s
+
+
+@pytest.fixture(scope="module")
+def nan_vehicle(tmp_path_factory):
+    return build_c_vehicle(tmp_path_factory.mktemp("nanvehicle"), "cs", nan_after=NAN_AFTER)
+
+
+def test_the_fixture_emits_nan_from_5_s_accepts_nan_inputs_and_says_ok(nan_vehicle, tmp_path):
+    """What makes the fixture a fair test: on its own it never reports a problem."""
+    from cosim.fmi import instantiate, load_model
+    inst = instantiate(load_model(nan_vehicle, tmp_path), "faulty")
+    try:
+        inst.initialize(0.0, 10.0)
+        read, set_thrust = inst.real_getter(["pos_n", "vel_x"]), inst.real_setter(["thrust"])
+        seen = []
+        for k in range(300):
+            seen.append(list(read()))
+            set_thrust([math.nan if k >= 260 else 10.0])
+            inst.do_step(k * STEP, STEP)      # never raises, NaN input or not
+        seen = np.array(seen)
+        first_nan = int(np.argmax(np.isnan(seen[:, 0])))
+        assert first_nan == round(NAN_AFTER / STEP) and np.isfinite(seen[:first_nan]).all()
+        assert np.isnan(seen[first_nan:]).all()
+    finally:
+        inst.close()
+
+
+def test_a_nan_output_stops_the_mixed_fleet_at_5_s_naming_the_vehicle_output(cpf, nan_vehicle, tmp_path):
+    text = (ROOT / "scenarios" / "mixed-fleet.toml").read_text()
+    assert 'vehicle = "example:CVehicleCS"' in text
+    scenario = tmp_path / "mixed-nan.toml"
+    scenario.write_text(text.replace('vehicle = "example:CVehicleCS"', f'vehicle = "{nan_vehicle}"'))
+    out = tmp_path / "out"
+    run = cpf("run", str(scenario), "--set", "run.stop_time=20", out=out)
+    assert run.returncode == 1, run.stderr
+    s = run.summary
+    assert s["status"] == "failed"
+    # the vehicle's first output read (its contract x), at t = 5 s, with the rows kept
+    expected = ("FMU instance 'auv3_vehicle' at t = 5 s: output 'pos_n' (contract x) is nan after a doStep "
+                "that returned OK; the run stops here, the 250 rows of t < 5 s are kept")
+    assert s["error"].startswith(expected), s["error"]
+    assert expected in run.stderr
+    # results.csv keeps the rows of t = 0 .. 4.98 s, all finite; the row of t = 5 s is not written
+    r = run.results()
+    assert len(r["time"]) == 250 and r["time"][-1] == pytest.approx(NAN_AFTER - STEP)
+    assert all(np.isfinite(v).all() for v in r.values())
+    assert s["steps"] == 250
