@@ -27,6 +27,7 @@ from .engine.master import MasterOptions
 from .engine.recorder import NetworkLog, ResultsRecorder
 from .exit import before_loading_fmus
 from .fmi import load_model
+from .fmi.log import LOG
 from .scenario import Catalog, build_system, load_scenario
 from .summary import summarize
 
@@ -211,6 +212,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     before_loading_fmus()   # a caller's process that exits normally (cosim/exit.py)
     driver: Driver | None = None
     status, error, started = "completed", None, time.perf_counter()
+    LOG.open_file(out / "fmu.log")   # every FMU message of the run; an error quotes its problems, names the file
     try:
         driver = _driver(scn, system, grid, placement, models, recorder, netlog, run_id, options)
         # Where to watch the run live (cpf monitor, or any Zenoh subscriber), before it starts.
@@ -229,6 +231,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
             if driver is not None:
                 driver.close()
         finally:
+            LOG.close_file()
             recorder.close()
             netlog.close()
     steps_done, last_exchanged = (0, -1) if driver is None else (driver.steps_done, driver.last_exchanged)

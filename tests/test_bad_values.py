@@ -63,3 +63,49 @@ def test_a_nan_output_stops_the_mixed_fleet_at_5_s_naming_the_vehicle_output(cpf
     assert len(r["time"]) == 250 and r["time"][-1] == pytest.approx(NAN_AFTER - STEP)
     assert all(np.isfinite(v).all() for v in r.values())
     assert s["steps"] == 250
+
+
+def _mixed_fleet_with(tmp_path, fmu, extra_vehicle_parameters: str = ""):
+    text = (ROOT / "scenarios" / "mixed-fleet.toml").read_text()
+    text = text.replace('vehicle = "example:CVehicleCS"', f'vehicle = "{fmu}"')
+    text = text.replace("[vehicles.auv3.vehicle_parameters]", "[vehicles.auv3.vehicle_parameters]\n" + extra_vehicle_parameters)
+    scenario = tmp_path / "mixed.toml"
+    scenario.write_text(text)
+    return scenario
+
+
+def test_an_fmu_error_quotes_its_warnings_and_errors_only_the_whole_log_is_in_fmu_log(cpf, tmp_path):
+    """A chatty vehicle FMU (every call logged) with a zero surge mass: it warns at
+    initialisation and fails at its first doStep; the error carries those two lines, not the
+    calls, and names fmu.log, which holds every message of the run."""
+    fmu = build_c_vehicle(tmp_path / "fmu", "cs", log_calls=True)
+    out = tmp_path / "out"
+    run = cpf("run", str(_mixed_fleet_with(tmp_path, fmu, "m = -0.81\n")), "--set", "run.stop_time=20", out=out)
+    assert run.returncode == 1, run.stderr
+    error = run.summary["error"]
+    assert error == run.stderr.split("cpf run: failed: ", 1)[1].rstrip("\n")
+    lines = error.splitlines()
+    assert lines[0] == "FMU instance 'auv3_vehicle' at t = 0 s: doStep from t = 0 s returned ERROR"
+    assert lines[1] == "  FMU warnings and errors:"
+    assert lines[2].startswith("    [WARNING] fmi2ExitInitializationMode: suspicious parameters")
+    assert lines[3].startswith("    [ERROR] fmi2DoStep: non-finite state at t = 0.01 s") and "m + ma_x = 0" in lines[3]
+    assert lines[4] == f"  whole FMU log: {out / 'fmu.log'}" and len(lines) == 5
+    log = (out / "fmu.log").read_text().splitlines()
+    assert log[0] == "auv3_vehicle [OK] fmi2Instantiate: auv3_vehicle (CVehicleCS) ready"
+    assert "auv3_vehicle [OK] fmi2DoStep: t = 0 s, h = 0.02 s" in log
+    assert [line for line in log if "[OK]" not in line] == [line.replace("    [", "auv3_vehicle [", 1) for line in lines[2:4]]
+
+
+def test_a_long_chatty_log_stays_in_fmu_log_the_error_stays_short(cpf, tmp_path):
+    fmu = build_c_vehicle(tmp_path / "fmu", "cs", nan_after=NAN_AFTER, log_calls=True)
+    out = tmp_path / "out"
+    run = cpf("run", str(_mixed_fleet_with(tmp_path, fmu)), "--set", "run.stop_time=20", out=out)
+    assert run.returncode == 1, run.stderr
+    error = run.summary["error"]
+    assert error.splitlines() == [
+        "FMU instance 'auv3_vehicle' at t = 5 s: output 'pos_n' (contract x) is nan after a doStep that returned "
+        "OK; the run stops here, the 250 rows of t < 5 s are kept", f"  whole FMU log: {out / 'fmu.log'}"]
+    log = (out / "fmu.log").read_text().splitlines()
+    do_steps = [line for line in log if line.startswith("auv3_vehicle [OK] fmi2DoStep: ")]
+    assert len(do_steps) == 250 and do_steps[-1] == "auv3_vehicle [OK] fmi2DoStep: t = 4.98 s, h = 0.02 s"
+    assert len(log) > 3 * 250

@@ -110,8 +110,7 @@ class Fmi2CoSimulation(Fmi2Instance):
         fn, comp = self._do_step
         status = fn(comp, time, step, 1)
         if status > 1:
-            raise FmuError(self.name, time, f"doStep from t = {time:.6g} s returned {status_name(status)}",
-                           LOG.recent(self.name))
+            raise FmuError(self.name, time, f"doStep from t = {time:.6g} s returned {status_name(status)}")
 
 
 # Start-value names of the integrator settings -> IntegratorOptions fields.

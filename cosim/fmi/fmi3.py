@@ -125,8 +125,6 @@ class Fmi3CoSimulation(InstanceBase):
         status = fn(comp, time, step, True, ctypes.byref(event), ctypes.byref(terminate),
                     ctypes.byref(early), ctypes.byref(last))
         if status > 1:
-            raise FmuError(self.name, time, f"fmi3DoStep from t = {time:.6g} s returned {status_name(status)}",
-                           LOG.recent(self.name))
+            raise FmuError(self.name, time, f"fmi3DoStep from t = {time:.6g} s returned {status_name(status)}")
         if terminate.value:
-            raise FmuError(self.name, time, f"the FMU requested termination in fmi3DoStep from t = {time:.6g} s",
-                           LOG.recent(self.name))
+            raise FmuError(self.name, time, f"the FMU requested termination in fmi3DoStep from t = {time:.6g} s")

@@ -6,6 +6,7 @@ instance name, the simulation time and the FMU's log, and variable look-ups.
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Callable, Collection, Mapping, Protocol, Sequence, runtime_checkable
 
 from .description import Variable, nearest_names
@@ -15,12 +16,19 @@ from .log import LOG, status_name
 
 
 class FmuError(RuntimeError):
-    """An FMU failed: carries the instance name, simulation time and the FMU's log."""
+    """An FMU failed: carries the instance name, the simulation time, the FMU's newest warnings
+    and errors (`log`; default: what the log sink holds for the instance) and where the whole
+    FMU log of the run is (`log_file`; default: the sink's open file, if any)."""
 
-    def __init__(self, instance: str, time: float | None, what: str, log: Sequence[str] = ()):
-        self.instance, self.time, self.what, self.log = instance, time, what, tuple(log)
+    def __init__(self, instance: str, time: float | None, what: str, log: Sequence[str] | None = None,
+                 log_file: Path | None = None):
+        self.instance, self.time, self.what = instance, time, what
+        self.log = tuple(LOG.problems(instance) if log is None else log)
+        self.log_file = LOG.path if log_file is None else log_file
         at = f" at t = {time:.6g} s" if time is not None else ""
-        detail = ("\n  FMU log:\n    " + "\n    ".join(self.log)) if self.log else ""
+        detail = ("\n  FMU warnings and errors:\n    " + "\n    ".join(self.log)) if self.log else ""
+        if self.log_file is not None:
+            detail += f"\n  whole FMU log: {self.log_file}"
         super().__init__(f"FMU instance '{instance}'{at}: {what}{detail}")
 
 
@@ -63,10 +71,10 @@ class InstanceBase:
         except FmuError:
             raise
         except Exception as exc:
-            raise FmuError(self.name, self._time, f"{what} failed ({exc})", LOG.recent(self.name)) from None
+            raise FmuError(self.name, self._time, f"{what} failed ({exc})") from None
 
     def _fail(self, what: str, time: float | None = None) -> FmuError:
-        return FmuError(self.name, self._time if time is None else time, what, LOG.recent(self.name))
+        return FmuError(self.name, self._time if time is None else time, what)
 
     def _check(self, status: int, what: str) -> None:
         if status > 1:  # Discard, Error, Fatal

@@ -12,7 +12,8 @@ plays a third party: ENU / body forward-port-up, attitude in degrees (see the C 
 
 A faulty variant for tests: nan_after = t (seconds) compiles with -DCV_NAN_AFTER=t, so every
 output is NaN from simulation time t on while doStep keeps returning OK and accepts NaN inputs
-(CVehicleCS-nan-after-<t>.fmu; same model identifier and GUID).
+(CVehicleCS-nan-after-<t>.fmu; same model identifier and GUID); log_calls = True compiles with
+-DCV_LOG_CALLS, a chatty build logging every get, set and doStep (...-log-calls.fmu).
 
 Usage:
     python -m fmus.external.build_c OUT_DIR [cs|me ...]
@@ -266,19 +267,19 @@ def fmi_headers_dir() -> Path:
     return d
 
 
-def fmu_path(out_dir: Path, kind: Kind, nan_after: float | None = None) -> Path:
-    faulty = "" if nan_after is None else f"-nan-after-{float(nan_after):g}"
-    return Path(out_dir) / f"{MODEL_IDENTIFIERS[kind]}{faulty}.fmu"
+def fmu_path(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False) -> Path:
+    variant = ("" if nan_after is None else f"-nan-after-{float(nan_after):g}") + ("-log-calls" if log_calls else "")
+    return Path(out_dir) / f"{MODEL_IDENTIFIERS[kind]}{variant}.fmu"
 
 
-def is_current(out_dir: Path, kind: Kind, nan_after: float | None = None) -> bool:
-    fmu = fmu_path(out_dir, kind, nan_after)
+def is_current(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False) -> bool:
+    fmu = fmu_path(out_dir, kind, nan_after, log_calls)
     return fmu.exists() and fmu.stat().st_mtime > max(s.stat().st_mtime for s in SOURCES)
 
 
-def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None) -> Path:
+def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False) -> Path:
     """Compile cvehicle.c as `kind` ("cs" or "me") and package it as out_dir/CVehicle{CS,ME}.fmu
-    (nan_after: the faulty variant of the module docstring, outputs NaN from that time in s).
+    (nan_after, log_calls: the test variants of the module docstring).
 
     Skipped when that .fmu is newer than the sources.  Raises RuntimeError with gcc's output
     when the compiler fails.
@@ -289,8 +290,8 @@ def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None) -
         raise ValueError(f"nan_after must be a finite time in s, not {nan_after!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu = fmu_path(out_dir, kind, nan_after)
-    if is_current(out_dir, kind, nan_after):
+    fmu = fmu_path(out_dir, kind, nan_after, log_calls)
+    if is_current(out_dir, kind, nan_after, log_calls):
         return fmu
     ident = MODEL_IDENTIFIERS[kind]
     gcc = shutil.which(os.environ.get("CC", "gcc"))
@@ -301,6 +302,7 @@ def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None) -
         cmd = [gcc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
                "-fvisibility=hidden", f"-DCVEHICLE_{kind.upper()}",
                *([] if nan_after is None else [f"-DCV_NAN_AFTER={float(nan_after)!r}"]),
+               *(["-DCV_LOG_CALLS"] if log_calls else []),
                f"-I{fmi_headers_dir()}", str(C_SOURCE), "-o", str(so), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
