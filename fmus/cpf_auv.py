@@ -32,8 +32,8 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         self._vehicle_names = register_parameters(self, from_params.VEHICLE_PARAMS)
         self._path_names = register_parameters(self, from_params.PATH_PARAMS)
         self._control_names = register_parameters(self, from_params.CONTROL_PARAMS)
-        for name, default, doc in cl.INITIAL_PARAMS:
-            real_parameter(self, name, default, doc)
+        for name, default, doc in cl.INITIAL_PARAMS:   # the position: on the default path
+            real_parameter(self, name, from_params.DEFAULT_START.get(name, default), doc)
         boolean_parameter(self, "init_gamma_closest", cl.SETUP_DEFAULTS["init_gamma_closest"],
                           "start gamma at the path point closest to the initial position")
         integer_parameter(self, "pf_type", cl.SETUP_DEFAULTS["pf_type"],

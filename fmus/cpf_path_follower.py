@@ -71,7 +71,7 @@ class CpfPathFollower(FastRealGetters, Fmi2Slave):
         self._path_names = register_parameters(self, from_params.PATH_PARAMS)
         self._control_names = register_parameters(self, from_params.CONTROL_PARAMS)
         docs = {n: doc for n, _, doc in cl.INITIAL_PARAMS}
-        defaults = {n: d for n, d, _ in cl.INITIAL_PARAMS}
+        defaults = {n: d for n, d, _ in cl.INITIAL_PARAMS} | from_params.DEFAULT_START   # on the default path
         docs.update(init_x="initial north position of the vehicle, for init_gamma_closest [m]",
                     init_y="initial east position of the vehicle [m]", init_z="initial down position of the vehicle [m]")
         for name in CONTROLLER_INITIAL:
@@ -84,11 +84,13 @@ class CpfPathFollower(FastRealGetters, Fmi2Slave):
                        "largest RK4 sub-step of the (gamma, eta) integration inside do_step [s]")
         self._setup_names = [*self._vehicle_names, *self._path_names, *self._control_names,
                              *CONTROLLER_INITIAL, "init_gamma_closest", "pf_type", "internal_step"]
-        self._in = [0.0] * len(split.CONTRACT_OUTPUTS)
+        # Until a master sets them, the vehicle is where its FMU starts it by default.
+        at_start = {c: from_params.DEFAULT_START[f"init_{c}"] for c in ("x", "y", "z")}
+        self._in = [at_start.get(name, 0.0) for name, _ in split.CONTRACT_OUTPUTS]
         for i, (name, doc) in enumerate(split.CONTRACT_OUTPUTS):
             self.register_variable(Real(name, causality=Fmi2Causality.input,
                                         variability=Fmi2Variability.continuous,
-                                        description=f"vehicle {doc}", start=0.0,
+                                        description=f"vehicle {doc}", start=self._in[i],
                                         getter=lambda i=i: self._in[i],
                                         setter=lambda value, i=i: self._set_input(i, value)))
         self.v_r = 0.5

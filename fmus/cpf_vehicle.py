@@ -36,8 +36,8 @@ class CpfVehicle(FastRealGetters, Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._vehicle_names = register_parameters(self, from_params.VEHICLE_PARAMS)
-        for name, default, doc in split.VEHICLE_INITIAL_PARAMS:
-            real_parameter(self, name, default, doc)
+        for name, default, doc in split.VEHICLE_INITIAL_PARAMS:   # the position: on the default path
+            real_parameter(self, name, from_params.DEFAULT_START.get(name, default), doc)
         real_parameter(self, "internal_step", split.DEFAULT_INTERNAL_STEP, "largest RK4 sub-step inside do_step [s]")
         self._setup_names = [*self._vehicle_names, *(n for n, _, _ in split.VEHICLE_INITIAL_PARAMS), "internal_step"]
         self._forces = [0.0] * len(split.CONTRACT_INPUTS)

@@ -77,6 +77,21 @@ CONTROL_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("v_L", 0.5, "1/s", "nominal formation speed v_L used inside the PF law (paper 7.1.2)"),
 )
 
+
+def _default_start() -> dict[str, float]:
+    """Where our FMUs put the vehicle when nothing says: on its default path, at the virtual
+    target's point p_d(0) = (c1 cos phi_d, c1 sin phi_d, z0) (NED, m), heading north (yaw 0).
+    Not the origin: that is the helix axis, c1 = 20 m off the path, and starting there at rest
+    the PF transient is too fast for RK4 at the default internal_step (0.05 s): the closed loop
+    diverges at t = 1.35 s (any importer; tests/test_fmu_defaults.py)."""
+    path = {p.name: p.default for p in PATH_PARAMS}
+    return {"init_x": path["c1"] * float(np.cos(path["phi_d"])), "init_y": path["c1"] * float(np.sin(path["phi_d"])),
+            "init_z": path["z0"]}
+
+
+# FMU start values of the initial position (init_x, init_y, init_z), m; see _default_start.
+DEFAULT_START: dict[str, float] = _default_start()
+
 N_VEHICLE = len(VEHICLE_PARAMS)
 N_PATH = len(PATH_PARAMS)
 N_CONTROL = len(CONTROL_PARAMS)
