@@ -9,7 +9,7 @@ One macro step k (t_k = k h, an integer counter; time is never accumulated):
   4. the other instances get their inputs (Jacobi);
   5. record the row for t_k;  6. doStep(t_k, h) on every instance.
 Every value read (1, 3) and every value about to be set (3, 4) is checked for NaN and
-infinity, one sum per instance and step (a non-finite value makes the sum non-finite; the
+infinity, one sum per instance and step (a NaN or an infinity makes it non-finite; the
 culprit is looked for only then): the run stops at t_k with a `NonFiniteValue` naming the
 instance and the variable, before the row of t_k is recorded.
 The master knows FMUs, connections and time; the network knows messages and links.
@@ -23,17 +23,16 @@ never form a cycle.
 """
 from __future__ import annotations
 
-import ctypes
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Protocol, Sequence
 
-import numpy as np
-
 from ..fmi import FmuError, FmuInstance, ModelInfo, instantiate, load_model
 from .grid import StepGrid
 from .system import InstanceSpec, RemoteGroup, System, feedthrough_order
+
+isfinite = math.isfinite
 
 # Makes the instance an InstanceSpec names (its fmu, its name); start values are the master's.
 InstanceFactory = Callable[[InstanceSpec], FmuInstance]
@@ -68,23 +67,6 @@ def _where_not_finite(values: Sequence[float]) -> int | None:
         if not math.isfinite(value):
             return i
     return None
-
-
-class _FiniteCheck:
-    """One sum per call: NaN or inf in `values` makes it NaN or inf (s - s is then NaN, truthy;
-    0.0 otherwise). A ctypes buffer the getter hands back every step is summed through a
-    numpy view of it (made once), anything else with sum()."""
-    __slots__ = ("_buf", "_view")
-
-    def __init__(self):
-        self._buf, self._view = None, None
-
-    def bad(self, values) -> bool:
-        if values is not self._buf:
-            self._buf = values
-            self._view = np.ctypeslib.as_array(values) if isinstance(values, ctypes.Array) and len(values) else None
-        s = float(np.add.reduce(self._view)) if self._view is not None else sum(values)
-        return bool(s - s)
 
 
 class Network(Protocol):
@@ -151,7 +133,6 @@ class Master:
         self._reads = [(name, [(name, var) for var in needed[name]], inst[name].real_getter(needed[name]))
                        for name in inst if needed[name]]
         self._specs = {spec.name: spec for spec in sys_.instances}
-        self._checks = {name: (_FiniteCheck(), _FiniteCheck()) for name in inst}   # (reads, sets)
         self._k = 0
         self._cache: dict[tuple[str, str], float] = {}
         self._ft_order = feedthrough_order(sys_)
@@ -225,8 +206,11 @@ class Master:
 
     # -- the loop -----------------------------------------------------------------------
     def _read(self, name: str, keys: list[tuple[str, str]], getter) -> None:
-        values = getter()
-        if self._checks[name][0].bad(values):
+        # A list of the values (one C loop over the getter's ctypes buffer; zip over a list is
+        # then quicker than over the buffer), and their sum: NaN or inf iff some value is (or
+        # finite values overflowed: _not_finite then finds nothing).
+        values = getter()[:]
+        if not isfinite(sum(values)):
             self._not_finite(name, [var for _, var in keys], values, "output")
         self._cache.update(zip(keys, values))
 
@@ -238,7 +222,7 @@ class Master:
         else:
             values = [a * cache[s] + b for s, (a, b) in zip(sources, affine)]
         values += self._received[name]
-        if self._checks[name][1].bad(values):
+        if not isfinite(sum(values)):
             self._not_finite(name, [var for var, _ in self._set_names[name]], values, "input")
         setter(values)
 
