@@ -151,7 +151,7 @@ class Master:
             setter = inst[name].real_setter([c.dst_var for c in conns] + [v for _, v, _ in slots])
             affine = [(c.scale, c.offset) for c in conns]
             self._set_names[name] = ([(c.dst_var, f"{c.src}.{c.src_var}") for c in conns]
-                                     + [(v, f"the network (node {src})") for src, v, _ in slots])
+                                     + [(v, f"node {src} over the network") for src, v, _ in slots])
             self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter,
                                   None if all(a == (1.0, 0.0) for a in affine) else affine)
         self._ft_reads = {r[0]: r for r in self._reads if r[0] in ft}
