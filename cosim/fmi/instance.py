@@ -2,7 +2,8 @@
 
 `FmuInstance` is the protocol the master depends on (a fake with the same methods runs in
 its tests); `InstanceBase` holds the drivers' common plumbing: errors that carry the
-instance name, the simulation time and the FMU's log, and variable look-ups.
+instance name, the simulation time, the FMU's warnings and errors and where its whole log is,
+and variable look-ups.
 """
 from __future__ import annotations
 

@@ -68,10 +68,6 @@ class LogSink:
             lines.insert(0, f"(the newest {len(lines)} of {count} warnings and errors)")
         return lines
 
-    def recent(self, instance: str) -> list[str]:
-        """What an error quotes (kept name): problems()."""
-        return self.problems(instance)
-
     def clear(self, instance: str) -> None:
         """Forget an instance's messages (a new instance of the same name starts clean)."""
         with self._lock:
