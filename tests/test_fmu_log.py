@@ -7,7 +7,7 @@ from cosim.fmi.log import LogSink
 
 
 def test_errors_quote_the_newest_warnings_and_errors_first_lines_only(tmp_path):
-    sink = LogSink(keep=3)
+    sink = LogSink(keep=3, callbacks=False)   # never a second FMI logger in a process
     with sink.to_file(tmp_path / "fmu.log") as path:
         for k in range(40):
             sink.add("a", 0, f"fmi2DoStep {k}")
@@ -35,7 +35,7 @@ def test_errors_quote_the_newest_warnings_and_errors_first_lines_only(tmp_path):
 
 
 def test_without_a_file_an_error_names_none():
-    sink = LogSink()
+    sink = LogSink(callbacks=False)
     sink.add("a", 0, "chatter")
     err = FmuError("a", None, "instantiate failed", sink.problems("a"), None)
     assert str(err) == "FMU instance 'a': instantiate failed"

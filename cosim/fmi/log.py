@@ -27,7 +27,9 @@ def status_name(status: int) -> str:
 class LogSink:
     """One FMI logger for all instances: the whole log to a file, the problems in memory."""
 
-    def __init__(self, keep: int = 5):
+    def __init__(self, keep: int = 5, callbacks: bool = True):
+        """callbacks: build the FMI callbacks; only the process's one sink (LOG) may: fmpy's
+        logger proxy keeps one logger per process, and a second sink's would replace it."""
         self._problems: dict[str, deque[str]] = {}
         self._counts: dict[str, int] = {}
         self._keep = keep
@@ -35,6 +37,8 @@ class LogSink:
         self.path: Path | None = None
         self._lock = threading.Lock()
         self.callbacks = fmi2CallbackFunctions()
+        if not callbacks:
+            return
         self.callbacks.logger = fmi2CallbackLoggerTYPE(self._on_message)
         self.callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self.callbacks.freeMemory = defaultCallbacks.freeMemory
