@@ -19,7 +19,7 @@ from typing import Mapping
 import numpy as np
 
 from ._jit import JIT_ENABLED
-from .params import (CKETA, CONTROL_PARAMS, PATH_PARAMS, VEHICLE_PARAMS, control_array, path_array,
+from .params import (CKETA, CONTROL_PARAMS, DEFAULT_START, PATH_PARAMS, VEHICLE_PARAMS, control_array, path_array,
                      vehicle_array)
 from .path import closest_gamma
 from .pf_controller import pf_control
@@ -79,8 +79,9 @@ def sub_steps(step_size: float, internal_step: float) -> tuple[int, float]:
 # Initial-condition parameters of the AUV (name, default, doc); gamma may instead start at
 # the closest path point (init_gamma_closest), the natural choice the paper leaves open.
 INITIAL_PARAMS = (
-    ("init_x", 0.0, "initial north position [m]"), ("init_y", 0.0, "initial east position [m]"),
-    ("init_z", 0.0, "initial down position [m]"),
+    ("init_x", DEFAULT_START["init_x"], "initial north position [m] (default: on the default path)"),
+    ("init_y", DEFAULT_START["init_y"], "initial east position [m]"),
+    ("init_z", DEFAULT_START["init_z"], "initial down position [m]"),
     ("init_roll", 0.0, "initial roll [rad]"), ("init_pitch", 0.0, "initial pitch [rad]"),
     ("init_yaw", 0.0, "initial yaw [rad]"),
     ("init_u", 0.0, "initial surge velocity [m/s]"), ("init_v", 0.0, "initial sway velocity [m/s]"),
