@@ -30,7 +30,7 @@ from .mapping import mapping_from_table
 from .engine.system import Connection, InstanceSpec, Publication, Subscription, System
 
 __all__ = ["Catalog", "SECTIONS", "SPLIT_KEYS", "Scenario", "ScenarioError", "SplitVehicle", "apply_overrides",
-           "build_system", "load_scenario"]
+           "build_system", "check_scenario", "load_scenario"]
 DEFAULT_RECORD = ("gamma", "gamma_dot", "x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w",
                   "p", "q", "r", "e_x", "e_y", "e_z", "e_norm", "u1", "u2_x", "u2_y", "u2_z")
 MAX_NEIGHBOURS = 16  # slots of the coordination FMU
@@ -84,7 +84,32 @@ def load_scenario(path: Path, catalog: Any, overrides: Sequence[str] = ()) -> Sc
         raise exc.located(source, ScenarioError) from None
 
 
-def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: Catalog) -> Scenario:
+def check_scenario(path: Path | str, overrides: Sequence[str] = ()) -> ScenarioFile:
+    """Read and check a scenario as far as no FMU is needed (every key and type, whole steps,
+    vehicle names, the network plan): `cpf sweep` checks every case so before running any.
+    ScenarioError names the file and the key."""
+    source = Path(path)
+    cfg, _ = read_scenario(source, overrides)
+    try:
+        _checked_parts(source, cfg)
+    except ConfigError as exc:
+        raise exc.located(source, ScenarioError) from None
+    return cfg
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """What a scenario says without its FMUs, checked."""
+    name: str
+    step: float
+    k: float
+    names: tuple[str, ...]
+    network: Network
+    plan: NetworkPlan
+    tau: float
+
+
+def _checked_parts(source: Path, cfg: ScenarioFile) -> _Parts:
     run, coord = cfg.run, cfg.coordination
     step = _positive(run.step, "run.step")
     try:
@@ -92,16 +117,14 @@ def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: 
     except GridError as exc:
         raise ConfigError("run.stop_time", f"{run.stop_time} s is not a whole number of steps of {step} s"
                           f" ({exc})") from None
+    if not 0 <= run.transient <= run.stop_time:
+        raise ConfigError("run.transient", f"expected a time >= 0 s, not after the end of the run "
+                                           f"(stop_time = {run.stop_time!r} s), got {run.transient!r}")
     name = run.name if run.name is not None else source.stem
     if not name:
         raise ConfigError("run.name", f"expected a non-empty string, got {name!r}")
-    record = list(run.record) if run.record is not None else list(DEFAULT_RECORD)
-    outputs = catalog.auv.names("output")
-    for r in record:
-        if r not in outputs:
-            raise ConfigError("run.record", f"{r!r} is not an output of {catalog.auv.path.name}{did_you_mean(r, outputs)}")
     k = _positive(coord.k, "coordination.k")
-    names = list(cfg.vehicles or {})
+    names = tuple(cfg.vehicles or {})
     if not names:
         raise ConfigError("vehicles", "missing: a scenario needs at least one [vehicles.<name>] table")
     for vname in names:
@@ -113,9 +136,21 @@ def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: 
         if len(plan.in_sources(vname)) > MAX_NEIGHBOURS:
             raise ConfigError("network.topology", f"{vname} has more than {MAX_NEIGHBOURS} neighbours")
     tau = coord.tau if coord.tau is not None else _first_delay(network.delay)
-    vehicles, split = _vehicles(cfg, catalog, source, step)
-    return Scenario(source, name, run.stop_time, step, run.transient, tuple(record),
-                    coord.law, k, coord.v_L, tau, raw.get("network", {"topology": []}), plan, vehicles, raw, split)
+    return _Parts(name, step, k, names, network, plan, tau)
+
+
+def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: Catalog) -> Scenario:
+    run, coord = cfg.run, cfg.coordination
+    parts = _checked_parts(source, cfg)
+    record = list(run.record) if run.record is not None else list(DEFAULT_RECORD)
+    outputs = catalog.auv.names("output")
+    for r in record:
+        if r not in outputs:
+            raise ConfigError("run.record", f"{r!r} is not an output of {catalog.auv.path.name}{did_you_mean(r, outputs)}")
+    vehicles, split = _vehicles(cfg, catalog, source, parts.step)
+    return Scenario(source, parts.name, run.stop_time, parts.step, run.transient, tuple(record),
+                    coord.law, parts.k, coord.v_L, parts.tau, raw.get("network", {"topology": []}), parts.plan,
+                    vehicles, raw, split)
 
 
 def _positive(value: float, path: str) -> float:

@@ -85,3 +85,32 @@ def pytest_unconfigure(config):
     if workaround_applies() and fmus_loaded():
         from cosim.exit import hard_exit
         hard_exit(_exit_status)
+
+
+class FuzzCounts:
+    """Cases tried by the fuzz tests (tests/test_fuzz_*.py), by family and outcome."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, dict[str, int]] = {}
+
+    def add(self, family: str, outcome: str) -> None:
+        by_outcome = self.counts.setdefault(family, {})
+        by_outcome[outcome] = by_outcome.get(outcome, 0) + 1
+
+
+_FUZZ = FuzzCounts()
+
+
+@pytest.fixture(scope="session")
+def fuzz_counts() -> FuzzCounts:
+    return _FUZZ
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The fuzz case counts, whatever -s or -q say."""
+    if not _FUZZ.counts:
+        return
+    terminalreporter.write_sep("-", "fuzz cases")
+    for family, by_outcome in _FUZZ.counts.items():
+        detail = ", ".join(f"{n} {outcome}" for outcome, n in sorted(by_outcome.items()))
+        terminalreporter.write_line(f"{family}: {sum(by_outcome.values())} cases ({detail})")
