@@ -19,6 +19,7 @@ from fmus.contract import CONTRACT_INPUT_NAMES as CONTRACT_INPUTS
 from fmus.contract import CONTRACT_OUTPUT_NAMES as CONTRACT_OUTPUTS
 from network.schedule import NetworkPlan
 
+from .config.checks import at_most_max_steps
 from .config.errors import ConfigError, ScenarioError, did_you_mean, nearest
 from .config.network import Network
 from .config.network_plan import build_plan
@@ -113,10 +114,11 @@ def _checked_parts(source: Path, cfg: ScenarioFile) -> _Parts:
     run, coord = cfg.run, cfg.coordination
     step = _positive(run.step, "run.step")
     try:
-        StepGrid.from_stop_time(_positive(run.stop_time, "run.stop_time"), step)
+        grid = StepGrid.from_stop_time(_positive(run.stop_time, "run.stop_time"), step)
     except GridError as exc:
         raise ConfigError("run.stop_time", f"{run.stop_time} s is not a whole number of steps of {step} s"
                           f" ({exc})") from None
+    at_most_max_steps(grid.n_steps, run.stop_time, step, "run.stop_time", "stop_time")
     if not 0 <= run.transient <= run.stop_time:
         raise ConfigError("run.transient", f"expected a time >= 0 s, not after the end of the run "
                                            f"(stop_time = {run.stop_time!r} s), got {run.transient!r}")

@@ -49,6 +49,8 @@ def config_free(path: tuple) -> bool:
     if path[:1] == ("vehicle_defaults",):
         return len(path) > 1
     if path[:1] == ("vehicles",) and len(path) >= 3:
+        if path[2] == "mapping":   # a contract name's entry: an FMU variable (a name or a table)
+            return len(path) > 3 and path[3] != "frame"
         return path[2] not in SPLIT_KEYS and (path[2] != "vehicle_parameters" or len(path) > 3)
     return False
 

@@ -10,6 +10,11 @@ from cosim.engine.grid import GridError, whole_steps
 from .errors import ConfigError
 
 
+# The most steps any duration may span: 10^9 steps is over 3 years at h = 0.1 s; a larger count
+# is a typo (stop_time = 1e20, step = 1e-300) that would end in an allocation failure or hang.
+MAX_STEPS = 10 ** 9
+
+
 def _article(what: str) -> str:
     return "an" if what[:1] in "aeiou" else "a"
 
@@ -17,10 +22,18 @@ def _article(what: str) -> str:
 def steps(seconds: float, step: float, path: str, what: str = "value") -> int:
     """``seconds`` as whole steps of ``step`` s, or an error naming ``path``."""
     try:
-        return whole_steps(seconds, step, what)
+        n = whole_steps(seconds, step, what)
     except GridError:
         raise ConfigError(path, f"{what} {seconds!r} s must be a multiple of the communication step "
                                 f"h = {step!r} s") from None
+    return at_most_max_steps(n, seconds, step, path, what)
+
+
+def at_most_max_steps(n: int, seconds: float, step: float, path: str, what: str = "value") -> int:
+    if abs(n) > MAX_STEPS:
+        raise ConfigError(path, f"{what} {seconds!r} s is {abs(n):.3g} steps of h = {step!r} s; at most "
+                                f"{MAX_STEPS:.0e} steps are allowed")
+    return n
 
 
 def time_steps(seconds: float, step: float, path: str, what: str, *, positive: bool = False) -> int:

@@ -21,9 +21,10 @@ from __future__ import annotations
 import random
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr
+from pydantic import Field, ValidationError
 
-from .errors import ConfigError
+from .errors import ConfigError, from_validation
+from .types import Finite, Integer, Table, Text
 
 Graph = Literal["line", "ring", "star", "k-nearest", "random"]
 # Initial offsets from the path, the paper's fleet of section 7 generalised: a pattern of 8 start
@@ -37,17 +38,16 @@ class FleetError(ConfigError):
     """A [fleet] section that cannot make a fleet (the message names the key)."""
 
 
-class FleetSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    n: StrictInt = Field(ge=1)
-    prefix: StrictStr = Field(default="auv", pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")
+class FleetSpec(Table):
+    n: Integer = Field(ge=1, le=1000, description="vehicles auv1..auvN (graphs are built in O(n^2))")
+    prefix: Text = Field(default="auv", pattern=r"^[A-Za-z][A-Za-z0-9_-]*$", description="of the vehicle names")
     paths: Literal["helices"] = "helices"
-    first_depth: StrictFloat | StrictInt = -12.0
-    depth_spacing: StrictFloat | StrictInt = 3.0
+    first_depth: Finite = Field(-12.0, description="m, z0 of the first helix")
+    depth_spacing: Finite = Field(3.0, description="m between consecutive helices")
     graph: Graph = "line"
-    k: StrictInt = Field(default=2, ge=1)
-    p: StrictFloat | StrictInt = Field(default=0.2, ge=0.0, le=1.0)
-    seed: StrictInt = 0
+    k: Integer = Field(default=2, ge=1, description="k-nearest: neighbours of each vehicle")
+    p: Finite = Field(default=0.2, ge=0.0, le=1.0, description="random: probability of each further pair")
+    seed: Integer = Field(0, description="random graphs")
 
 
 def graph_edges(graph: str, n: int, *, k: int = 2, p: float = 0.2, seed: int = 0) -> list[tuple[int, int]]:
@@ -73,21 +73,21 @@ def expand_fleet(raw: dict) -> dict:
     """A scenario's raw tables with its [fleet] section turned into vehicles and a topology."""
     if "fleet" not in raw:
         return raw
-    from pydantic import ValidationError
-    table = raw["fleet"]
-    if not isinstance(table, dict):
-        raise FleetError("fleet", "expected a table")
+    for key in ("fleet", "network", "vehicles"):   # what the expansion reads must be tables
+        if key in raw and not isinstance(raw[key], dict):
+            raise FleetError(key, f"expected a table, got {raw[key]!r}")
     try:
-        spec = FleetSpec.model_validate(table)
+        spec = FleetSpec.model_validate(raw["fleet"])
     except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(["fleet", *(str(p) for p in err["loc"])])
-        raise FleetError(where, "unknown key" if err["type"] == "extra_forbidden" else err["msg"]) from None
+        raise from_validation(exc, "fleet", FleetError) from None
     names = [f"{spec.prefix}{i + 1}" for i in range(spec.n)]
     given = raw.get("vehicles", {})
-    unknown = sorted(set(given) - set(names)) if isinstance(given, dict) else []
+    unknown = sorted(set(given) - set(names))
     if unknown:
         raise FleetError(f"vehicles.{unknown[0]}", f"not a vehicle of the generated fleet ({names[0]}..{names[-1]})")
+    for name, table in given.items():
+        if not isinstance(table, dict):
+            raise FleetError(f"vehicles.{name}", f"expected a table of FMU parameters, got {table!r}")
     network = dict(raw.get("network", {}))
     if "topology" in network:
         raise FleetError("network.topology", "the [fleet] section makes the graph (fleet.graph); give one or the other")

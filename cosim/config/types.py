@@ -94,7 +94,8 @@ def by_key(key: str, kinds: dict[str, Any]) -> Any:
             return TAG + getattr(v, key)
         if not isinstance(v, dict):
             return TAG + "none"
-        return TAG + v[key] if v.get(key) in kinds else None
+        kind = v.get(key)
+        return TAG + kind if isinstance(kind, str) and kind in kinds else None
 
     return _tagged(choose, {**kinds, "none": Literal["none"]}, custom_error_type="cpf_choice",
                    custom_error_message=f"{key}: expected one of {choices}",
