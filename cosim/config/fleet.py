@@ -23,7 +23,7 @@ from typing import Literal
 
 from pydantic import Field, ValidationError
 
-from .errors import ConfigError, from_validation
+from .errors import ConfigError, did_you_mean, from_validation
 from .types import Finite, Integer, Table, Text
 
 Graph = Literal["line", "ring", "star", "k-nearest", "random"]
@@ -79,6 +79,10 @@ def expand_fleet(raw: dict) -> dict:
     try:
         spec = FleetSpec.model_validate(raw["fleet"])
     except ValidationError as exc:
+        err = exc.errors()[0]
+        if err["type"] == "cpf_unknown":   # the key itself, as `fleet.grpah: unknown key`
+            key = err["ctx"]["keys"][0]
+            raise FleetError(f"fleet.{key}", f"unknown key{did_you_mean(key, err['ctx']['allowed'])}") from None
         raise from_validation(exc, "fleet", FleetError) from None
     names = [f"{spec.prefix}{i + 1}" for i in range(spec.n)]
     given = raw.get("vehicles", {})
