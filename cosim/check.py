@@ -40,7 +40,7 @@ from .fmi import (FmuDescription, FmuError, IntegratorOptions, check_binary, cho
                   load_model, nearest_names, read_fmu)
 from .fmi import instantiate as FmuInstance
 from .config.errors import ConfigError, MappingError, did_you_mean, from_validation, nearest, read_toml
-from .config.mapping import MappingTable, variables
+from .config.mapping import MappingTable, affine, variables
 from .config.scenario import ParamTable, read_scenario
 from .config.types import Table
 
@@ -174,7 +174,12 @@ def load_mapping(path: Path) -> tuple[dict[str, str], dict[str, object]]:
     if (cfg.mapping is None) == (cfg.map is None):
         raise MappingError("", "expected one [mapping] table (contract_name = \"fmu_variable\", the form of a "
                                "scenario's [vehicles.X.mapping])", path)
-    return variables(cfg.mapping or cfg.map), dict(cfg.start or {})
+    table = cfg.mapping or cfg.map
+    try:   # the conversions too (a zero scale), as a scenario's mapping is checked
+        affine(table, "mapping" if cfg.mapping is not None else "map")
+    except ConfigError as exc:
+        raise exc.located(path, MappingError) from None
+    return variables(table), dict(cfg.start or {})
 
 
 @dataclass(frozen=True)

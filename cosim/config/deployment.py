@@ -28,6 +28,9 @@ def place(nodes: Mapping[str, Sequence[str]], vehicles: Mapping[str, Sequence[st
         raise ConfigError("nodes", "expected at least one node = [vehicles or FMU instances]")
     instances = {i: v for v, hosted in vehicles.items() for i in hosted}
     placed: dict[str, str] = {}
+    for node in nodes:   # a node name is a chunk of Zenoh keys (cpf/<run>/node/<name>/...)
+        if not node or not node.replace("_", "").replace("-", "").isalnum() or not node.isascii():
+            raise ConfigError(f"nodes.{node}", "node names may use letters, digits, _ and - only")
     for node, hosted in nodes.items():
         for v in hosted:
             if v not in vehicles and v not in instances:

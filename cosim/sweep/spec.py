@@ -19,22 +19,52 @@ y = "network.outage.fraction_down"
 """
 from __future__ import annotations
 
+import itertools
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Union
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
-Scalar = Union[StrictBool, StrictInt, StrictFloat, StrictStr]
+from ..config.errors import ConfigError, describe, fail, read_toml
+from ..config.types import Integer, Text
+
 METRICS = ("measured_rate", "rate_ratio", "final_coordination_error", "max_pf_error", "group_speed_error",
            "delivered_fraction")
 SUMMARY_OUTPUTS = ("gamma", "gamma_dot", "e_norm")  # what summary.json needs from every vehicle
+MAX_CASES = 10 ** 6   # grid points x seeds: more is a typo (replicates = 1e9), not a sweep
 
 
 class SweepError(ValueError):
     """Bad sweep input; the message names the file and the key."""
+
+
+def _toml_value(value: Any) -> Any:
+    """Any TOML value `--set` can take (a scalar, a list, an inline table), numbers finite."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise fail(f"expected a finite number, got {value!r}")
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            _toml_value(v)
+    elif isinstance(value, dict):
+        for v in value.values():
+            _toml_value(v)
+    elif not isinstance(value, (bool, int, float, str)):
+        raise fail(f"expected a TOML value, got {value!r}")
+    return value
+
+
+Value = Annotated[Any, BeforeValidator(_toml_value)]
+
+
+def _values(value: Any) -> Any:
+    if not isinstance(value, list) or not value:
+        raise fail(f"expected a non-empty list of values, got {value!r}")
+    return value
+
+
+Axis = Annotated[list[Value], BeforeValidator(_values)]
 
 
 class _Strict(BaseModel):
@@ -42,30 +72,30 @@ class _Strict(BaseModel):
 
 
 class SweepTable(_Strict):
-    scenario: StrictStr
-    name: StrictStr | None = None
-    set: dict[str, Scalar | list[Scalar]] = Field(default_factory=dict)
-    seeds: list[StrictInt] | None = None
-    replicates: StrictInt | None = Field(default=None, ge=1)
-    seed_key: StrictStr = "network.seed"
+    scenario: Text
+    name: Text | None = None
+    set: dict[str, Value] = Field(default_factory=dict)
+    seeds: list[Integer] | None = None
+    replicates: Integer | None = Field(default=None, ge=1, le=MAX_CASES)
+    seed_key: Text = "network.seed"
 
 
 class RecordTable(_Strict):
-    outputs: list[StrictStr] | None = None
-    every: StrictInt = Field(default=1, ge=1)
+    outputs: list[Text] | None = None
+    every: Integer = Field(default=1, ge=1)
     format: Literal["csv", "parquet"] = "csv"
 
 
 class PlotsTable(_Strict):
-    x: StrictStr | None = None
-    y: StrictStr | None = None
+    x: Text | None = None
+    y: Text | None = None
     metrics: list[Literal[METRICS]] = Field(default_factory=lambda: ["measured_rate", "rate_ratio",
                                                                      "final_coordination_error"])
 
 
 class SweepFile(_Strict):
     sweep: SweepTable
-    grid: dict[str, list[Scalar]] = Field(default_factory=dict)
+    grid: dict[str, Axis] = Field(default_factory=dict)
     record: RecordTable = RecordTable()
     plots: PlotsTable = PlotsTable()
 
@@ -95,16 +125,15 @@ def toml_literal(value) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list):
         return "[" + ", ".join(toml_literal(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{toml_literal(str(k))} = {toml_literal(v)}" for k, v in value.items()) + "}"
     return str(value)
 
 
 def _format_validation(source: Path, exc: ValidationError) -> str:
-    lines = []
-    for err in exc.errors():
-        where = ".".join(str(p) for p in err["loc"]) or "(top)"
-        what = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
-        lines.append(f"{source}: {where}: {what}")
-    return "\n".join(lines)
+    """The first error, one line: the file, the key path, what was wrong."""
+    path, what = describe(exc.errors(include_url=False)[0])
+    return f"{source}: {path or '(top)'}: {what}"
 
 
 def _check_domain(source: Path, spec: SweepFile) -> None:
@@ -127,24 +156,31 @@ def _check_domain(source: Path, spec: SweepFile) -> None:
             raise bad(f"plots.{axis}", f"{chosen!r} is not an axis of [grid] (axes: {', '.join(spec.grid) or 'none'})")
 
 
-def load_sweep(path: Path) -> Sweep:
-    source = Path(path)
+def _read(source: Path) -> dict:
     try:
-        raw = tomllib.loads(source.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError(f"{source}: no such sweep file") from None
-    except UnicodeDecodeError:
-        raise SweepError(f"{source}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{source}: not valid TOML: {exc}") from None
+        return read_toml(source, "sweep")
+    except ConfigError as exc:
+        what = "not a UTF-8 text file" if exc.what.startswith("not UTF-8") else exc.what
+        raise SweepError(f"{source}: {what}") from None
+
+
+def load_sweep(path: Path) -> Sweep:
+    """The sweep file, and every case's scenario checked as far as no FMU is needed
+    (cosim.scenario.check_scenario), so bad input stops the sweep before any case runs."""
+    source = Path(path)
+    raw = _read(source)
     try:
         spec = SweepFile.model_validate(raw)
     except ValidationError as exc:
         raise SweepError(_format_validation(source, exc)) from None
     _check_domain(source, spec)
-    scenario = (source.parent / spec.sweep.scenario).resolve()
-    if not scenario.is_file():
-        raise SweepError(f"{source}: sweep.scenario: no such scenario file {scenario}")
+    try:
+        scenario = (source.parent / spec.sweep.scenario).resolve()
+        found = scenario.is_file()
+    except (OSError, ValueError):   # a name no file system takes (a NUL byte, too long)
+        found = False
+    if not found:
+        raise SweepError(f"{source}: sweep.scenario: no such scenario file {source.parent / spec.sweep.scenario}")
     if spec.sweep.seeds is not None:
         seeds: tuple[int | None, ...] = tuple(spec.sweep.seeds)
     elif spec.sweep.replicates is not None:
@@ -153,5 +189,48 @@ def load_sweep(path: Path) -> Sweep:
         seeds = (None,)
     fixed = tuple(f"{k}={toml_literal(v)}" for k, v in spec.sweep.set.items())
     axes = tuple((k, tuple(v)) for k, v in spec.grid.items())
-    return Sweep(source, spec.sweep.name or source.stem, scenario, fixed, axes, seeds, spec.sweep.seed_key,
-                 spec.record, spec.plots)
+    if math.prod(len(v) for _, v in axes) * len(seeds) > MAX_CASES:
+        raise SweepError(f"{source}: grid: {math.prod(len(v) for _, v in axes) * len(seeds)} cases "
+                         f"(grid points x seeds); at most {MAX_CASES:.0e}")
+    sweep = Sweep(source, spec.sweep.name or source.stem, scenario, fixed, axes, seeds, spec.sweep.seed_key,
+                  spec.record, spec.plots)
+    check_cases(sweep)
+    return sweep
+
+
+def _seed_override(sweep: Sweep) -> tuple[str, ...]:
+    seed = sweep.seeds[0]
+    return () if seed is None else (f"{sweep.seed_key}={seed}",)
+
+
+def check_cases(sweep: Sweep) -> None:
+    """Every grid point's scenario (with the first seed) passes cosim.scenario.check_scenario;
+    else SweepError naming the sweep file, the key of it to blame, and the scenario's message."""
+    from ..scenario import check_scenario
+
+    def problem(overrides: tuple[str, ...]) -> str | None:
+        try:
+            check_scenario(sweep.scenario, overrides)
+        except ConfigError as exc:
+            return str(exc)
+        return None
+
+    def bad(key: str, what: str) -> SweepError:
+        return SweepError(f"{sweep.source}: {key}: {what}")
+
+    if (what := problem(())) is not None:
+        raise bad("sweep.scenario", what)
+    if (what := problem(sweep.fixed)) is not None:
+        blamed = [o for o in sweep.fixed if problem((o,)) is not None]
+        raise bad(f"sweep.set.{blamed[0].split('=', 1)[0]}" if blamed else "sweep.set", what)
+    if (what := problem((*sweep.fixed, *_seed_override(sweep)))) is not None:
+        raise bad("sweep.seed_key", what)
+    keys = [k for k, _ in sweep.axes]
+    for values in itertools.product(*(v for _, v in sweep.axes)):
+        point = tuple(f"{k}={toml_literal(v)}" for k, v in zip(keys, values))
+        if (what := problem((*sweep.fixed, *point, *_seed_override(sweep)))) is None:
+            continue
+        for k, one in zip(keys, point):   # the axis to blame, if one alone fails
+            if problem((*sweep.fixed, one, *_seed_override(sweep))) is not None:
+                raise bad(f"grid.{k}", f"{one}: {what}")
+        raise bad("grid", f"the point {', '.join(point)}: {what}")
