@@ -285,7 +285,9 @@ def _run(desc: FmuDescription, kind: str, extract_dir: Path, inputs: list[str], 
             if k < steps:
                 inst.do_step(k * step, step)
                 done = k + 1
-    except (FmuError, ValueError, KeyError, OSError) as exc:
+    except FmuError as exc:   # one line: the report names the FMU already
+        return RunCheck(kind, step, done, steps, values, fmu_error_line(exc))
+    except (ValueError, KeyError, OSError) as exc:
         return RunCheck(kind, step, done, steps, values, str(exc).strip("'\""))
     except Exception as exc:  # fmpy: a library that does not load, a missing FMI function ...
         return RunCheck(kind, step, done, steps, values, f"{type(exc).__name__}: {exc}")
@@ -293,6 +295,34 @@ def _run(desc: FmuDescription, kind: str, extract_dir: Path, inputs: list[str], 
         if inst is not None:
             inst.close()
     return RunCheck(kind, step, done, steps, values)
+
+
+def _flagged(exc: FmuError) -> str:
+    """The FMU's last error or warning line, as ": [ERROR] ...", or nothing."""
+    flagged = [line.strip() for line in exc.log if line.lstrip().startswith(("[ERROR]", "[FATAL]", "[WARNING]"))]
+    return f": {flagged[-1]}" if flagged else ""
+
+
+def fmu_error_line(exc: FmuError) -> str:
+    """An FMU's failure in one line: instance, time, what failed, and the FMU's last error line."""
+    return str(exc).splitlines()[0] + _flagged(exc)
+
+
+def loading_problem(model: Any) -> str | None:
+    """Does this FMU's binary load and instantiate here (the right GUID, the FMI functions)?
+    The problem in one line naming the file, or None.  A scenario checks each third-party
+    vehicle FMU so, before the run: an FMU that cannot even be instantiated is bad input."""
+    inst = None
+    try:
+        inst = FmuInstance(model, "cpf-load-check", IntegratorOptions())
+    except FmuError as exc:
+        return f"{model.path}: {exc.what}{_flagged(exc)}"
+    except Exception as exc:   # fmpy: a missing FMI function, a library that does not load
+        return f"{model.path}: cannot be instantiated ({type(exc).__name__}: {exc})"
+    finally:
+        if inst is not None:
+            inst.close()
+    return None
 
 
 def check_fmu(path: Path, role: str | None = "vehicle", mapping: Mapping[str, str] | None = None, *,

@@ -28,7 +28,9 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    from .check import fmu_error_line
     from .engine.distributed import DistributedOptions
+    from .fmi import FmuError
     from .run import RunOptions, run_scenario
     from .scenario import ScenarioError
     scenario = Path(args.scenario)
@@ -52,7 +54,11 @@ def _cmd_run(args) -> int:
                                                     run_id=args.run_id, distributed=distributed,
                                                     network_sessions=args.network_sessions))
     except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
-        print(f"cpf run: {exc}", file=sys.stderr)
+        print(f"cpf run: {exc}", file=sys.stderr)   # bad input: rejected before the output folder exists
+        return 2
+    except FmuError as exc:   # an FMU refusing the scenario's values before the run (its initial position)
+        print(f"cpf run: {scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}', before the run)",
+              file=sys.stderr)
         return 2
     s = outcome.summary
     print(f"{s['status']}: {s['steps']} steps, {s.get('simulated_time', 0):.6g} s simulated "
@@ -119,10 +125,15 @@ def _cmd_theory(args) -> int:
     from theory import format_report
     from .run import load_run, theory_of
     from .scenario import ScenarioError
+    from .check import fmu_error_line
+    from .fmi import FmuError
     try:
         _, _, scn, _ = load_run(Path(args.scenario), args.build_dir, tuple(args.set))
     except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
         print(f"cpf theory: {exc}", file=sys.stderr)
+        return 2
+    except FmuError as exc:
+        print(f"cpf theory: {args.scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}')", file=sys.stderr)
         return 2
     result = theory_of(scn)
     print(format_report(result))

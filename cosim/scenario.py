@@ -119,9 +119,8 @@ def _checked_parts(source: Path, cfg: ScenarioFile) -> _Parts:
         raise ConfigError("run.stop_time", f"{run.stop_time} s is not a whole number of steps of {step} s"
                           f" ({exc})") from None
     at_most_max_steps(grid.n_steps, run.stop_time, step, "run.stop_time", "stop_time")
-    if not 0 <= run.transient <= run.stop_time:
-        raise ConfigError("run.transient", f"expected a time >= 0 s, not after the end of the run "
-                                           f"(stop_time = {run.stop_time!r} s), got {run.transient!r}")
+    if not run.transient >= 0:   # (beyond stop_time: the summary has no PF error bound)
+        raise ConfigError("run.transient", f"expected a time >= 0 s, got {run.transient!r}")
     name = run.name if run.name is not None else source.stem
     if not name:
         raise ConfigError("run.name", f"expected a non-empty string, got {name!r}")
@@ -226,6 +225,9 @@ def _split_vehicle(source: Path, name: str, table: Vehicle, catalog: Catalog, de
             model = catalog.load(path)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{where}.vehicle", str(exc)) from None
+        from .check import loading_problem
+        if (problem := loading_problem(model)) is not None:
+            raise ConfigError(f"{where}.vehicle", problem)
     from .fmi import INTEGRATOR_KEYS
     integrator = {k for k in INTEGRATOR_KEYS if k in params and k not in model.variables}
     if integrator and model.kind != "me":

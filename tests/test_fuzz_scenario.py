@@ -99,7 +99,6 @@ def test_mutated_scenarios_are_loaded_or_rejected_with_one_message(tmp_path_fact
     ({"run": {"stop_time": float("inf")}}, "run.stop_time", "expected a finite number, got inf"),
     ({"coordination": {"v_L": float("nan")}}, "coordination.v_L", "expected a finite number, got nan"),
     ({"run": {"step": 0.07}}, "run.stop_time", "not a whole number of steps"),
-    ({"run": {"transient": 5000.0}}, "run.transient", "after the end of the run"),
     ({"run": {"transient": -1.0}}, "run.transient", ">= 0 s"),
     ({"network": {"topology": [["auv1", "auv99"]]}}, "network.topology[0][1]", "unknown node 'auv99'"),
 ])
