@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import math
 import shutil
+import signal
+import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -268,6 +271,9 @@ def _run(desc: FmuDescription, kind: str, extract_dir: Path, inputs: list[str], 
     inst = None
     try:
         model = load_model(desc.path, extract_dir, kind)
+        problem = loading_problem(model)
+        if problem is not None:   # not in this process: it might not survive the attempt
+            return RunCheck(kind, step, done, steps, values, problem)
         inst = FmuInstance(model, "check", IntegratorOptions())
         inst.set_start(start)
         real_inputs = [n for n in inputs if model.variables[n].type in ("Real", "Float64")]
@@ -308,10 +314,27 @@ def fmu_error_line(exc: FmuError) -> str:
     return str(exc).splitlines()[0] + _flagged(exc)
 
 
-def loading_problem(model: Any) -> str | None:
+def loading_problem(model: Any, timeout: float = 120.0) -> str | None:
     """Does this FMU's binary load and instantiate here (the right GUID, the FMI functions)?
-    The problem in one line naming the file, or None.  A scenario checks each third-party
-    vehicle FMU so, before the run: an FMU that cannot even be instantiated is bad input."""
+    The problem in one line naming the file, or None.  Tried in a child process: a damaged
+    shared library can kill the process that maps it (a truncated one: SIGBUS).  A scenario
+    checks each third-party vehicle FMU so before the run, and `cpf check-fmu` before its steps."""
+    code = "import sys; from cosim.check import _probe_main; _probe_main(sys.argv[1:])"
+    args = [sys.executable, "-c", code, str(model.path), str(model.unzip_dir.parent), model.kind]
+    try:
+        proc = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return f"{model.path}: loading and instantiating it took more than {timeout:g} s"
+    if proc.returncode < 0:
+        name = signal.Signals(-proc.returncode).name
+        return f"{model.path}: loading its binary killed the process ({name}): a damaged or foreign shared library"
+    if proc.returncode != 0:
+        lines = [line for line in (proc.stdout + proc.stderr).splitlines() if line.strip()]
+        return lines[-1] if lines else f"{model.path}: cannot be instantiated (exit status {proc.returncode})"
+    return None
+
+
+def _instantiate_problem(model: Any) -> str | None:
     inst = None
     try:
         inst = FmuInstance(model, "cpf-load-check", IntegratorOptions())
@@ -323,6 +346,20 @@ def loading_problem(model: Any) -> str | None:
         if inst is not None:
             inst.close()
     return None
+
+
+def _probe_main(argv: Sequence[str]) -> None:
+    """The child of loading_problem: exit 0, or print the problem and exit 3."""
+    import os
+    path, extract_root, kind = argv
+    try:
+        problem = _instantiate_problem(load_model(Path(path), Path(extract_root), kind))
+    except (ValueError, OSError) as exc:
+        problem = f"{path}: {exc}"
+    if problem:
+        print(problem, flush=True)
+    sys.stdout.flush()
+    os._exit(3 if problem else 0)   # never through the FMU's C finalisers (cosim/exit.py)
 
 
 def check_fmu(path: Path, role: str | None = "vehicle", mapping: Mapping[str, str] | None = None, *,

@@ -226,7 +226,7 @@ def _split_vehicle(source: Path, name: str, table: Vehicle, catalog: Catalog, de
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{where}.vehicle", str(exc)) from None
         from .check import loading_problem
-        if (problem := loading_problem(model)) is not None:
+        if not fmu.startswith("example:") and (problem := loading_problem(model)) is not None:
             raise ConfigError(f"{where}.vehicle", problem)
     from .fmi import INTEGRATOR_KEYS
     integrator = {k for k in INTEGRATOR_KEYS if k in params and k not in model.variables}

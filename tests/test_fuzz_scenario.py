@@ -125,3 +125,47 @@ def test_a_non_utf8_or_empty_scenario_is_named(tmp_path):
     with pytest.raises(ConfigError, match="run: required key is missing") as err:
         check_scenario(path)
     assert_one_message(err.value, path)
+
+
+@pytest.fixture(scope="session")
+def catalog(fmu_paths, build_dir):
+    """The FMUs a scenario may name, as `cpf run` loads them (builds them: slow)."""
+    from cosim.fmi import load_model
+    from cosim.scenario import Catalog
+    from fmus.external.build_c import build_c_vehicle
+    extract = Path(build_dir) / "extracted"
+    models = {name: load_model(path, extract) for name, path in fmu_paths.items()}
+    kinds = {"example:CVehicleCS": "cs", "example:CVehicleME": "me"}
+
+    def load(path: Path):
+        if Path(path).name in kinds:
+            path = build_c_vehicle(Path(build_dir) / "external", kinds[Path(path).name])
+        elif Path(path).name.startswith("example:"):
+            raise ValueError(f"{Path(path).name}: unknown example FMU")
+        return load_model(path, extract)
+
+    return Catalog(auv=models["CpfAuv"], path_follower=models["CpfPathFollower"], vehicle=models["CpfVehicle"],
+                   load=load)
+
+
+@given(data=st.data())
+@fuzz_settings(300)
+def test_mutated_scenarios_against_the_fmus(catalog, tmp_path_factory, fuzz_counts, data):
+    """The same, with the FMU parameters, recorded outputs and vehicle FMUs checked too."""
+    from cosim.scenario import load_scenario
+    origin, mutation = data.draw(scenario_cases(free=lambda path: False), label="file, mutation")
+    path = _write(SOURCES[origin], mutation, tmp_path_factory.mktemp("s"))
+    fuzz_counts.add("scenario files (with FMUs)", outcome(lambda p: load_scenario(p, catalog), path, mutation))
+
+
+@pytest.mark.parametrize("setting, words", [
+    ("vehicles.auv2.pf_type=3", "vehicles.auv2.pf_type: expected 1 (Type I) or 2 (Type II), got 3"),
+    ("vehicle_defaults.internal_step=0", "vehicle_defaults.internal_step: expected a positive RK4 sub-step"),
+    ("vehicles.auv1.init_x=nan", "vehicles.auv1.init_x: expected Real (finite), got float nan"),
+])
+def test_the_known_fmu_parameter_cases(catalog, setting, words):
+    from cosim.scenario import load_scenario
+    path = ROOT / "scenarios" / "paper-fig5.toml"
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path, catalog, (setting,))
+    assert words in assert_one_message(err.value, path)
