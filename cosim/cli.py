@@ -135,7 +135,12 @@ def _cmd_theory(args) -> int:
     except FmuError as exc:
         print(f"cpf theory: {args.scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}')", file=sys.stderr)
         return 2
-    result = theory_of(scn)
+    try:
+        result = theory_of(scn)
+    except ArithmeticError as exc:   # values the analysis cannot take (coordination.k = 1e300)
+        print(f"cpf theory: {args.scenario}: the analysis cannot be computed for these values "
+              f"({type(exc).__name__}: {exc})", file=sys.stderr)
+        return 2
     print(format_report(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n")

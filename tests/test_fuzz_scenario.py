@@ -153,9 +153,20 @@ def catalog(fmu_paths, build_dir):
 def test_mutated_scenarios_against_the_fmus(catalog, tmp_path_factory, fuzz_counts, data):
     """The same, with the FMU parameters, recorded outputs and vehicle FMUs checked too."""
     from cosim.scenario import load_scenario
+    from cosim.run import theory_of
+    from cosim.scenario import build_system
     origin, mutation = data.draw(scenario_cases(free=lambda path: False), label="file, mutation")
     path = _write(SOURCES[origin], mutation, tmp_path_factory.mktemp("s"))
-    fuzz_counts.add("scenario files (with FMUs)", outcome(lambda p: load_scenario(p, catalog), path, mutation))
+    loaded = []
+    result = outcome(lambda p: loaded.append(load_scenario(p, catalog)), path, mutation)
+    fuzz_counts.add("scenario files (with FMUs)", result)
+    if loaded:   # what `cpf theory` and `cpf run` do next with it before the run: no exception
+        scn = loaded[0]
+        build_system(scn, Path("CpfAuv.fmu"), Path("CpfCoordination.fmu"), Path("CpfPathFollower.fmu"))
+        try:
+            theory_of(scn)
+        except ArithmeticError:   # k = 1e300: `cpf theory` says it cannot compute (exit 2); nothing else may fail
+            assert isinstance(mutation.value, (int, float)) and abs(mutation.value) >= 1e20, mutation
 
 
 @pytest.mark.parametrize("setting, words", [

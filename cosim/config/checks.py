@@ -10,9 +10,9 @@ from cosim.engine.grid import GridError, whole_steps
 from .errors import ConfigError
 
 
-# The most steps any duration may span: 10^9 steps is over 3 years at h = 0.1 s; a larger count
+# The most steps any duration may span: 10^8 steps is over 115 days at h = 0.1 s; a larger count
 # is a typo (stop_time = 1e20, step = 1e-300) that would end in an allocation failure or hang.
-MAX_STEPS = 10 ** 9
+MAX_STEPS = 10 ** 8
 
 
 def _article(what: str) -> str:
