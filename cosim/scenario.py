@@ -137,6 +137,8 @@ def _checked_parts(source: Path, cfg: ScenarioFile) -> _Parts:
         if len(plan.in_sources(vname)) > MAX_NEIGHBOURS:
             raise ConfigError("network.topology", f"{vname} has more than {MAX_NEIGHBOURS} neighbours")
     tau = coord.tau if coord.tau is not None else _first_delay(network.delay)
+    if coord.tau is not None and not coord.tau >= 0:   # v_L* = v_L / (1 + k tau): a delay, not an advance
+        raise ConfigError("coordination.tau", f"expected a delay >= 0 s, got {coord.tau!r}")
     return _Parts(name, step, k, names, network, plan, tau)
 
 

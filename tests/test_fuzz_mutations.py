@@ -119,7 +119,7 @@ REQUIRED = {("run",), ("run", "stop_time"), ("run", "step"), ("coordination",), 
             ("network", "outage", "fraction_down"), ("sweep",), ("sweep", "scenario"), ("nodes",), ("fleet", "n")}
 # Keys whose value must be > 0 (a zero or a negative must be rejected) or >= 0 (a negative).
 POSITIVE = {"stop_time", "step", "k", "period", "internal_step", "replicates", "every", "n"}
-NON_NEGATIVE = POSITIVE | {"delay", "transient", "fraction_down", "max", "p", "freshness"}  # phase: a shift
+NON_NEGATIVE = POSITIVE | {"delay", "transient", "fraction_down", "max", "p", "freshness", "tau"}  # phase: a shift
 
 
 @dataclass(frozen=True)

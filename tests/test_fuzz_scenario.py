@@ -100,6 +100,7 @@ def test_mutated_scenarios_are_loaded_or_rejected_with_one_message(tmp_path_fact
     ({"coordination": {"v_L": float("nan")}}, "coordination.v_L", "expected a finite number, got nan"),
     ({"run": {"step": 0.07}}, "run.stop_time", "not a whole number of steps"),
     ({"run": {"transient": -1.0}}, "run.transient", ">= 0 s"),
+    ({"coordination": {"tau": -10.0}}, "coordination.tau", "expected a delay >= 0 s"),
     ({"network": {"topology": [["auv1", "auv99"]]}}, "network.topology[0][1]", "unknown node 'auv99'"),
 ])
 def test_the_known_cases(tmp_path, edit, key, words):

@@ -45,7 +45,7 @@ def _toml_value(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         raise fail(f"expected a finite number, got {value!r}")
     if isinstance(value, list):
-        for i, v in enumerate(value):
+        for v in value:
             _toml_value(v)
     elif isinstance(value, dict):
         for v in value.values():
