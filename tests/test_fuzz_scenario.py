@@ -181,3 +181,34 @@ def test_the_known_fmu_parameter_cases(catalog, setting, words):
     with pytest.raises(ConfigError) as err:
         load_scenario(path, catalog, (setting,))
     assert words in assert_one_message(err.value, path)
+
+
+SET_VALUES = ("1", "-1", "0", "0.07", "nan", "inf", "-inf", "1e400", '"zz"', "true", "[1, 2]", "[]", "{a = 1}",
+              "zz", "", "[", '"none"', "[[\"auv1\", \"auv9\"]]")
+
+
+@st.composite
+def set_overrides(draw):
+    """`--set key=value` strings: a key of the file (or a made-up one), a value of any kind."""
+    from tests.test_fuzz_mutations import key_paths, show
+    origin = draw(st.sampled_from(sorted(SOURCES)))
+    doc = tomllib.loads(SOURCES[origin].decode())
+    keys = sorted({show(p) for p in key_paths(doc) if not any(isinstance(k, int) for k in p)})
+    key = draw(st.sampled_from([*keys, "zz", "run.zz", "run.step.zz", "", "a..b", "fleet.n"]))
+    return origin, tuple(f"{key}={draw(st.sampled_from(SET_VALUES))}" for _ in range(draw(st.integers(1, 2))))
+
+
+@given(data=st.data())
+@fuzz_settings(200)
+def test_set_overrides_are_loaded_or_rejected_with_one_message(tmp_path_factory, fuzz_counts, data):
+    origin, overrides = data.draw(set_overrides(), label="file, --set")
+    path = tmp_path_factory.mktemp("o") / origin
+    path.write_bytes(SOURCES[origin])
+    try:
+        check_scenario(path, overrides)
+    except ConfigError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and (msg.startswith(f"{path}: ") or msg.startswith("--set ")), (overrides, msg)
+        fuzz_counts.add("--set overrides (no FMUs)", "rejected")
+        return
+    fuzz_counts.add("--set overrides (no FMUs)", "loaded")
