@@ -119,7 +119,9 @@ REQUIRED = {("run",), ("run", "stop_time"), ("run", "step"), ("coordination",), 
             ("network", "outage", "fraction_down"), ("sweep",), ("sweep", "scenario"), ("nodes",), ("fleet", "n")}
 # Keys whose value must be > 0 (a zero or a negative must be rejected) or >= 0 (a negative).
 POSITIVE = {"stop_time", "step", "k", "period", "internal_step", "replicates", "every", "n"}
-NON_NEGATIVE = POSITIVE | {"delay", "transient", "fraction_down", "max", "p", "freshness", "tau"}  # phase: a shift
+NON_NEGATIVE = POSITIVE | {"delay", "transient", "fraction_down", "max", "p", "freshness", "tau"}
+# Durations that must be whole steps (fraction_down: of its period); + 0.013 s is none (h = 0.1, 0.02).
+WHOLE_STEPS = {"stop_time", "step", "delay", "period", "phase", "max", "freshness", "offset", "fraction_down"}  # phase: a shift
 
 
 @dataclass(frozen=True)
@@ -161,7 +163,7 @@ def mutations(draw, doc: dict, *, free: Callable[[Path_], bool] = lambda path: F
     name, where = path[-1], show(path)
     choices = ["wrong_type", "delete", "unknown_key"]
     if kind == "number":
-        choices += ["non_finite", "negative", "zero", "huge"]
+        choices += ["non_finite", "negative", "zero", "huge", "not_whole_steps"]
     if kind == "string" and value in vehicles:
         choices += ["unknown_vehicle"]
     how = draw(st.sampled_from(choices))
@@ -189,6 +191,9 @@ def mutations(draw, doc: dict, *, free: Callable[[Path_], bool] = lambda path: F
         v = 0.0 if isinstance(value, float) else 0
         must = isinstance(name, str) and name in POSITIVE and not free_here
         return Mutation("set", path, v, must, where if must else None)
+    if how == "not_whole_steps":
+        must = isinstance(name, str) and name in WHOLE_STEPS and not free_here
+        return Mutation("set", path, value + 0.013, must, where if must and name != "step" else None)
     if how == "huge":
         v = draw(st.sampled_from([1e300, 1e20, 2 ** 62])) * (1 if value >= 0 else -1)
         return Mutation("set", path, v, False, None)
