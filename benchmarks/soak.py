@@ -13,6 +13,14 @@ sample and to the peak; target < 10%.  A least-squares slope of RSS against simu
 how much memory a simulated hour costs, and what a day would take at that rate.
 Then: results.csv has steps + 1 rows of the header's width, summary.json says completed with
 that many steps, network.csv is there.  Exit status 0 when every check passes, 1 otherwise.
+
+Measured on the 2-core machine (loaded: the test suite ran beside the day run):
+- a simulated day (864000 steps): 315 s wall; RSS 233 MB after the start, 660 MB at the end
+  (+183%, FAIL); 7200 s: 60 s wall, 193 -> 227 MB (+17.6%, FAIL). Outputs complete both times
+  (864001 and 72001 rows, summary completed; results.csv 1.18 GB for the day).
+- The slope, 19.3 MiB per simulated hour in both runs, is exactly the results kept in memory:
+  cosim/engine/recorder.py holds every row (70 columns x 8 bytes = 560 B a step, 36000 steps an
+  hour) for the summary. With rows streamed to disk the memory should stay flat; rerun this then.
 """
 from __future__ import annotations
 
