@@ -8,6 +8,7 @@ The fixture is the C vehicle of fmus/external built with nan_after = 5 (-DCV_NAN
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -63,6 +64,26 @@ def test_a_nan_output_stops_the_mixed_fleet_at_5_s_naming_the_vehicle_output(cpf
     assert len(r["time"]) == 250 and r["time"][-1] == pytest.approx(NAN_AFTER - STEP)
     assert all(np.isfinite(v).all() for v in r.values())
     assert s["steps"] == 250
+
+
+def test_a_nan_output_on_a_node_names_the_contract_too(cpf, nan_vehicle, tmp_path):
+    """Distributed: the vehicle FMU on a node of its own; the node's error names the FMU's output
+    and its contract name (the aliases travel with the System) and the run keeps its rows."""
+    text = (ROOT / "scenarios" / "mixed-fleet.toml").read_text()
+    scenario = tmp_path / "mixed-nan.toml"
+    scenario.write_text(text.replace('vehicle = "example:CVehicleCS"', f'vehicle = "{nan_vehicle}"'))
+    deployment = tmp_path / "deployment.toml"
+    deployment.write_text('[nodes]\nnode1 = ["auv1", "auv2", "auv3"]\nnode2 = ["auv3_vehicle"]\n')
+    out = tmp_path / "out"
+    run = cpf("run", str(scenario), "--set", "run.stop_time=20", "--distributed", "--spawn-local",
+              "--deployment", str(deployment), out=out)
+    assert run.returncode == 1, run.stderr
+    s = run.summary
+    assert s["status"] == "failed"
+    # The node reads the outputs that cross to the path follower (in its own order).
+    assert re.search(r"node 'node2' failed at t = 5 s: FMU instance 'auv3_vehicle' at t = 5 s: output "
+                     r"'\w+' \(contract (x|y|z|roll|pitch|yaw|u|v|w|p|q|r)\) is nan", s["error"]), s["error"]
+    assert len(run.results()["time"]) == 250
 
 
 def _mixed_fleet_with(tmp_path, fmu, extra_vehicle_parameters: str = ""):

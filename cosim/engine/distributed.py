@@ -158,7 +158,8 @@ def fmu_wire_names(paths: Iterable[Path]) -> dict[Path, str]:
 def system_to_json(system: System, wire_names: Mapping[Path, str]) -> dict:
     return {"instances": [{"name": s.name, "fmu": wire_names[Path(s.fmu).resolve()], "start": dict(s.start),
                            "feedthrough": s.feedthrough,
-                           "feedthrough_outputs": None if s.feedthrough_outputs is None else sorted(s.feedthrough_outputs)}
+                           "feedthrough_outputs": None if s.feedthrough_outputs is None else sorted(s.feedthrough_outputs),
+                           "aliases": dict(s.aliases)}
                           for s in system.instances],
             "connections": [[c.src, c.src_var, c.dst, c.dst_var, c.scale, c.offset] for c in system.connections],
             "publications": [[p.node, p.instance, p.variable] for p in system.publications],

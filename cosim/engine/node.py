@@ -56,7 +56,8 @@ class _LastRow:
 def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
     return System(
         tuple(InstanceSpec(i["name"], fmus[i["fmu"]], i["start"], i["feedthrough"],
-                           None if i.get("feedthrough_outputs") is None else frozenset(i["feedthrough_outputs"]))
+                           None if i.get("feedthrough_outputs") is None else frozenset(i["feedthrough_outputs"]),
+                           i.get("aliases", {}))
               for i in spec["instances"]),
         tuple(Connection(*c) for c in spec["connections"]),
         tuple(Publication(*p) for p in spec["publications"]),
