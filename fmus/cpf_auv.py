@@ -16,7 +16,7 @@ try:
     import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
 except ImportError:  # in the source tree
     from fmus import physics
-from cpf_fmu_support import (FastRealGetters, boolean_parameter, guarded, integer_parameter, real_output,
+from cpf_fmu_support import (FastRealGetters, boolean_parameter, guarded, integer_parameter, list_outputs,
                              real_parameter, register_parameters)
 
 from_params = physics.params
@@ -47,8 +47,7 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
                                     variability=Fmi2Variability.continuous,
                                     description="reference speed of the virtual target [1/s]"))
         self._out = [0.0] * len(cl.OUTPUTS)
-        for i, (name, doc) in enumerate(cl.OUTPUTS):
-            real_output(self, name, doc, getter=lambda i=i: self._out[i])
+        list_outputs(self, "_out", cl.OUTPUTS)
         self._y = None
 
     @guarded
@@ -56,11 +55,29 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         setup = cl.auv_setup({n: getattr(self, n) for n in self._setup_names})
         self._setup, self._y = setup, setup.y0
         self._out = cl.outputs(self._y, self.v_r, setup)
+        self._steppers = {}
+
+    def _stepper(self, step_size: float):
+        """(y, v_r) -> (y, outputs) over one step of `step_size`: closed_loop.advance with
+        the sub-steps and the kernel looked up once per step size, not at every call."""
+        setup = self._setup
+        if not cl.JIT_ENABLED:
+            return lambda y, v_r: cl.advance(y, v_r, step_size, setup)
+        closed_loop_advance = physics.kernels.closed_loop_advance
+        n, dt = cl.sub_steps(step_size, setup.internal_step)
+        args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control)
+
+        def advance(y, v_r):
+            y, out = closed_loop_advance(y, float(v_r), dt, n, *args)
+            return y, out.tolist()
+        return advance
 
     @guarded
     def do_step(self, current_time: float, step_size: float) -> bool:
-        v_r = self.v_r
-        y, out = cl.advance(self._y, v_r, step_size, self._setup)  # outputs computed in the same kernel call
+        advance = self._steppers.get(step_size)
+        if advance is None:
+            advance = self._steppers[step_size] = self._stepper(step_size)
+        y, out = advance(self._y, self.v_r)  # outputs computed in the same kernel call
         if not math.isfinite(y.sum()):
             self.log(f"state is not finite at t = {current_time + step_size:.6g} s: {y.tolist()}",
                      Fmi2Status.error)

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import functools
+import operator
 import traceback
 from typing import Callable, Iterable
 
@@ -55,20 +56,70 @@ def real_output(slave, name: str, doc: str, getter: Callable[[], float] | None =
 
 
 class FastRealGetters:
-    """Mixin: fmi2GetReal through a value-reference -> getter table.
+    """Mixin: fmi2GetReal and fmi2SetReal through a plan made once per list of value references.
 
-    pythonfmu's get_real does an isinstance check and attribute lookups per variable;
-    masters read every output every step, so this is the FMU's hot path.
+    pythonfmu's get_real/set_real look every variable up, check its type and call its getter
+    or setter one by one; masters read and set the same lists every step, so this is the FMU's
+    hot path.  Outputs declared with `list_outputs` (values held in one list the slave replaces
+    in do_step) are read with one itemgetter over that list.  A value reference that is not a
+    Real (or a Real without a setter) goes to pythonfmu, which raises its own error.
     """
 
+    def _fast_plans(self) -> tuple[dict, dict]:
+        plans = self.__dict__.get("_real_plans")
+        if plans is None:
+            plans = self._real_plans = ({}, {})
+        return plans
+
     def get_real(self, vrs):
-        table = self.__dict__.get("_real_getters")
-        if table is None:
-            table = self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
-        try:
-            return [table[vr]() for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)  # raises pythonfmu's own TypeError
+        gets = self._fast_plans()[0]
+        key = tuple(vrs)
+        plan = gets.get(key)
+        if plan is None:
+            plan = self._get_plan(key)
+            if plan is None:
+                return super().get_real(vrs)  # raises pythonfmu's own TypeError
+            gets[key] = plan
+        return plan()
+
+    def _get_plan(self, vrs: tuple) -> Callable[[], list] | None:
+        listed = self.__dict__.get("_listed_outputs", {})   # vr -> (attribute, index)
+        places = [listed.get(vr) for vr in vrs]
+        attrs = {p[0] for p in places if p is not None}
+        if vrs and None not in places and len(attrs) == 1:
+            attr, index = attrs.pop(), [i for _, i in places]
+            if len(index) == 1:
+                i = index[0]
+                return lambda: [getattr(self, attr)[i]]
+            pick = operator.itemgetter(*index)
+            return lambda: list(pick(getattr(self, attr)))
+        variables = self.vars
+        if not all(isinstance(variables.get(vr), Real) for vr in vrs):
+            return None
+        getters = [variables[vr].getter for vr in vrs]
+        return lambda: [get() for get in getters]
+
+    def set_real(self, vrs, values):
+        sets = self._fast_plans()[1]
+        key = tuple(vrs)
+        setters = sets.get(key)
+        if setters is None:
+            variables = self.vars
+            setters = [variables[vr].setter if isinstance(variables.get(vr), Real) else None for vr in key]
+            if None in setters:
+                return super().set_real(vrs, values)  # raises pythonfmu's own error
+            sets[key] = setters
+        for set_, value in zip(setters, values):
+            set_(value)
+
+
+def list_outputs(slave, attr: str, outputs: Iterable[tuple[str, str]]) -> None:
+    """Register Real outputs whose values are `getattr(slave, attr)[i]`, in `outputs` order
+    ((name, doc) pairs); FastRealGetters reads them with one itemgetter."""
+    listed = slave.__dict__.setdefault("_listed_outputs", {})
+    for i, (name, doc) in enumerate(outputs):
+        real_output(slave, name, doc, getter=lambda i=i: getattr(slave, attr)[i])
+        listed[len(slave.vars) - 1] = (attr, i)
 
 
 def guarded(method: Callable) -> Callable:

@@ -23,7 +23,7 @@ try:
 except ImportError:  # in the source tree
     from fmus import physics
     from fmus.physics import split
-from cpf_fmu_support import FastRealGetters, guarded, real_output, real_parameter, register_parameters
+from cpf_fmu_support import FastRealGetters, guarded, list_outputs, real_parameter, register_parameters
 
 from_params = physics.params
 
@@ -47,8 +47,7 @@ class CpfVehicle(FastRealGetters, Fmi2Slave):
                                         getter=lambda i=i: self._forces[i],
                                         setter=lambda value, i=i: self._forces.__setitem__(i, value)))
         self._out = [0.0] * len(split.CONTRACT_OUTPUTS)
-        for i, (name, doc) in enumerate(split.CONTRACT_OUTPUTS):
-            real_output(self, name, doc, getter=lambda i=i: self._out[i])
+        list_outputs(self, "_out", split.CONTRACT_OUTPUTS)
         self._x = None
 
     @guarded
