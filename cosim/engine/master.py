@@ -24,6 +24,7 @@ never form a cycle.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Protocol, Sequence
@@ -67,6 +68,17 @@ def _where_not_finite(values: Sequence[float]) -> int | None:
         if not math.isfinite(value):
             return i
     return None
+
+
+def _picker(slots: Sequence[int]) -> Callable[[list[float]], list[float]]:
+    """values -> [values[i] for i in slots], with one itemgetter."""
+    if len(slots) == 1:
+        i = slots[0]
+        return lambda values: [values[i]]
+    if not slots:
+        return lambda values: []
+    pick = operator.itemgetter(*slots)
+    return lambda values: list(pick(values))
 
 
 class Network(Protocol):
@@ -129,12 +141,19 @@ class Master:
         for name, var in wanted:
             if var not in needed[name]:
                 needed[name].append(var)
-        # Read plan: per instance one getter; values land in self._cache[(name, var)].
-        self._reads = [(name, [(name, var) for var in needed[name]], inst[name].real_getter(needed[name]))
-                       for name in inst if needed[name]]
+        # Every value of a step lives in one flat list, self._vals (slot 0: the time), so a read
+        # is one slice assignment and a row one itemgetter.  Read plan: per instance one getter,
+        # whose values fill the contiguous slots [start, end).
+        self._slot: dict[tuple[str, str], int] = {}
+        self._vals: list[float] = [0.0]
+        self._reads = []
+        for name in inst:
+            if needed[name]:
+                start = len(self._vals)
+                self._place([(name, var) for var in needed[name]])
+                self._reads.append((name, needed[name], inst[name].real_getter(needed[name]), start, len(self._vals)))
         self._specs = {spec.name: spec for spec in sys_.instances}
         self._k = 0
-        self._cache: dict[tuple[str, str], float] = {}
         self._ft_order = feedthrough_order(sys_)
         ft = set(self._ft_order)
         # One fmi2SetReal per instance and step: connection inputs first, then the values
@@ -152,8 +171,10 @@ class Master:
             affine = [(c.scale, c.offset) for c in conns]
             self._set_names[name] = ([(c.dst_var, f"{c.src}.{c.src_var}") for c in conns]
                                      + [(v, f"node {src} over the network") for src, v, _ in slots])
-            self._inputs[name] = ([(c.src, c.src_var) for c in conns], setter,
-                                  None if all(a == (1.0, 0.0) for a in affine) else affine)
+            self._place([(c.src, c.src_var) for c in conns])   # imported ones get their slots here
+            sources = [self._slot[(c.src, c.src_var)] for c in conns]
+            self._inputs[name] = (_picker(sources), setter,
+                                  None if all(a == (1.0, 0.0) for a in affine) else list(zip(sources, affine)))
         self._ft_reads = {r[0]: r for r in self._reads if r[0] in ft}
         # Instances whose every output passes inputs through are read only after their inputs
         # are set; those with state outputs too (gamma of a path follower) also at the start.
@@ -166,19 +187,28 @@ class Master:
             self._subs.append((sub.node, [s for s, _, _ in sub.slots],
                                inst[sub.instance].boolean_setter([b for _, _, b in sub.slots]), sub.instance))
         self._valid: dict[str, list[bool] | None] = {sub.instance: None for sub in sys_.subscriptions}
-        self._pubs = [(p.node, (p.instance, p.variable)) for p in sys_.publications]
-        self._record_keys = list(sys_.record)
+        self._pubs = [(p.node, self._slot[(p.instance, p.variable)]) for p in sys_.publications]
+        self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
         self._wire_remote()
+
+    def _place(self, keys: Sequence[tuple[str, str]]) -> None:
+        """Give each (instance, variable) not yet placed the next slot of self._vals."""
+        for key in keys:
+            if key not in self._slot:
+                self._slot[key] = len(self._vals)
+                self._vals.append(0.0)
 
     def _wire_remote(self) -> None:
         """Exports after the start reads or after an instance's feed-through read; imports
         before the inputs they feed are set (each group fetched once per step)."""
         sys_, inst = self.system, self.instances
-        keys = lambda g: [(g.instance, v) for v in g.variables]  # noqa: E731
+        def keys(g: RemoteGroup) -> list[int]:   # the slots of a group's values
+            self._place([(g.instance, v) for v in g.variables])
+            return [self._slot[(g.instance, v)] for v in g.variables]
         self._exports_start = [(g, keys(g)) for g in sys_.exports if not g.through]
         self._exports_after = {g.instance: (g, keys(g)) for g in sys_.exports if g.through}
         group_of = {(g.instance, v): g for g in sys_.imports for v in g.variables}
-        self._imports_of: dict[str, list[tuple[RemoteGroup, list[tuple[str, str]]]]] = {}
+        self._imports_of: dict[str, list[tuple[RemoteGroup, list[int]]]] = {}
         for c in sys_.connections:
             if c.src in inst:
                 continue
@@ -194,33 +224,35 @@ class Master:
     def _import(self, k: int, name: str) -> None:
         for group, keys in self._imports_of[name]:
             if self._fetched.get(group) != k:
-                self._cache.update(zip(keys, self.signals.fetch(k, group)))
+                vals = self._vals
+                for i, value in zip(keys, self.signals.fetch(k, group)):
+                    vals[i] = value
                 self._fetched[group] = k
                 if self.options.trace:
                     self.options.trace("import", group.instance, k)
 
-    def _export(self, k: int, group: RemoteGroup, keys: list[tuple[str, str]]) -> None:
-        self.signals.export(k, group, [self._cache[key] for key in keys])
+    def _export(self, k: int, group: RemoteGroup, keys: list[int]) -> None:
+        vals = self._vals
+        self.signals.export(k, group, [vals[i] for i in keys])
         if self.options.trace:
             self.options.trace("export", group.instance, k)
 
     # -- the loop -----------------------------------------------------------------------
-    def _read(self, name: str, keys: list[tuple[str, str]], getter) -> None:
-        # A list of the values (one C loop over the getter's ctypes buffer; zip over a list is
-        # then quicker than over the buffer), and their sum: NaN or inf iff some value is (or
-        # finite values overflowed: _not_finite then finds nothing).
+    def _read(self, name: str, variables: list[str], getter, start: int, end: int) -> None:
+        # A list of the values (one C loop over the getter's ctypes buffer), and their sum: NaN
+        # or inf iff some value is (or finite values overflowed: _not_finite then finds nothing).
         values = getter()[:]
         if not isfinite(sum(values)):
-            self._not_finite(name, [var for _, var in keys], values, "output")
-        self._cache.update(zip(keys, values))
+            self._not_finite(name, variables, values, "output")
+        self._vals[start:end] = values
 
     def _set_inputs(self, name: str) -> None:
-        sources, setter, affine = self._inputs[name]
-        cache = self._cache
+        pick, setter, affine = self._inputs[name]
         if affine is None:
-            values = [cache[s] for s in sources]
+            values = pick(self._vals)
         else:
-            values = [a * cache[s] + b for s, (a, b) in zip(sources, affine)]
+            vals = self._vals
+            values = [a * vals[i] + b for i, (a, b) in affine]
         values += self._received[name]
         if not isfinite(sum(values)):
             self._not_finite(name, [var for var, _ in self._set_names[name]], values, "input")
@@ -240,17 +272,18 @@ class Master:
         raise NonFiniteValue(name, k * self.options.step, k, what)
 
     def step_once(self, k: int) -> None:
-        h, trace, cache = self.options.step, self.options.trace, self._cache
+        h, trace, vals = self.options.step, self.options.trace, self._vals
         t = k * h
         self._k = k
-        for name, names, getter in self._reads:
-            self._read(name, names, getter)
+        vals[0] = t
+        for read in self._reads:
+            self._read(*read)
             if trace:
-                trace("read", name, k)
+                trace("read", read[0], k)
         for group, keys in self._exports_start:
             self._export(k, group, keys)
         if self._pubs:
-            delivered = self.network.exchange(k, {node: cache[key] for node, key in self._pubs})
+            delivered = self.network.exchange(k, {node: vals[i] for node, i in self._pubs})
             self.last_exchanged = k
             if trace:
                 trace("exchange", "network", k)
@@ -283,7 +316,7 @@ class Master:
             self._set_inputs(name)
             if trace:
                 trace("set", name, k)
-        self.recorder.append([t, *[cache[key] for key in self._record_keys]])
+        self.recorder.append(self._record_row(vals))
         if k == self.n_steps:
             return
         for name, inst in self.instances.items():
