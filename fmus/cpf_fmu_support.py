@@ -65,21 +65,19 @@ class FastRealGetters:
     Real (or a Real without a setter) goes to pythonfmu, which raises its own error.
     """
 
-    def _fast_plans(self) -> tuple[dict, dict]:
-        plans = self.__dict__.get("_real_plans")
-        if plans is None:
-            plans = self._real_plans = ({}, {})
-        return plans
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._get_plans: dict[tuple, Callable[[], list]] = {}   # value references -> reader
+        self._set_plans: dict[tuple, list[Callable]] = {}       # value references -> setters
 
     def get_real(self, vrs):
-        gets = self._fast_plans()[0]
         key = tuple(vrs)
-        plan = gets.get(key)
+        plan = self._get_plans.get(key)
         if plan is None:
             plan = self._get_plan(key)
             if plan is None:
                 return super().get_real(vrs)  # raises pythonfmu's own TypeError
-            gets[key] = plan
+            self._get_plans[key] = plan
         return plan()
 
     def _get_plan(self, vrs: tuple) -> Callable[[], list] | None:
@@ -100,15 +98,14 @@ class FastRealGetters:
         return lambda: [get() for get in getters]
 
     def set_real(self, vrs, values):
-        sets = self._fast_plans()[1]
         key = tuple(vrs)
-        setters = sets.get(key)
+        setters = self._set_plans.get(key)
         if setters is None:
             variables = self.vars
             setters = [variables[vr].setter if isinstance(variables.get(vr), Real) else None for vr in key]
             if None in setters:
                 return super().set_real(vrs, values)  # raises pythonfmu's own error
-            sets[key] = setters
+            self._set_plans[key] = setters
         for set_, value in zip(setters, values):
             set_(value)
 

@@ -124,9 +124,9 @@ class Emulator:
 
     def _declare(self, session: zenoh.Session, run_id: str, plan: NetworkPlan) -> None:
         key = self._key
-        # tx key string -> (src, index, send schedule, outgoing links, tx opener):
+        # tx key string -> (src, index, send schedule, sends every step, outgoing links, tx opener):
         # no parsing and no lookups by name in the loop.
-        self._routes: dict[str, tuple[str, int, SendSchedule, tuple[_Out, ...], Callable[..., bytes | None]]] = {}
+        self._routes: dict[str, tuple[str, int, SendSchedule, bool, tuple[_Out, ...], Callable[..., bytes | None]]] = {}
         for index, src in enumerate(self._senders):
             outs = []
             for link in plan.out_links(src):
@@ -134,7 +134,8 @@ class Emulator:
                 pub = self._entities.add(publisher(session, rx))
                 outs.append((link.dst, plan.decider(src, link.dst), pub.put, key.signer(rx)))
             tx = key_tx(run_id, src)
-            self._routes[tx] = (src, index, self._send[src], tuple(outs), key.opener(tx))
+            send = self._send[src]
+            self._routes[tx] = (src, index, send, send.period_steps == 1, tuple(outs), key.opener(tx))
         self._clock = self._entities.add(publisher(session, key_clock(run_id)))
         self._sign_clock = key.signer(key_clock(run_id))
         # Declared before the hello subscriber: see the module docstring.
@@ -184,6 +185,7 @@ class Emulator:
         last = self._last
         complete = self._complete
         held = self._held
+        unpack, pack, record = TX.unpack, RX.pack, MessageRecord
         got = False
         while (sample := recv()) is not None:
             key = str(sample.key_expr)
@@ -191,16 +193,16 @@ class Emulator:
             if route is None:
                 self.intrusions.drop(key, "no sender of the run publishes there")
                 continue
-            src, index, send, outs, open_ = route
+            src, index, send, every, outs, open_ = route
             payload = open_(sample.payload.to_bytes())
             if payload is None or len(payload) != TX.size:
                 self.intrusions.drop(key, "missing or wrong tag")
                 continue
-            send_step, value = TX.unpack(payload)
+            send_step, value = unpack(payload)
             if send_step <= last[src]:  # signed, so a copy of a message already relayed
                 self.intrusions.drop(key, f"step {send_step} again after step {last[src]} (a replay)")
                 continue
-            expected = complete[src] + 1 if send.period_steps == 1 else send.next_send(complete[src] + 1)
+            expected = complete[src] + 1 if every else send.next_send(complete[src] + 1)
             if send_step != expected:
                 raise NetworkProtocolError(
                     f"emulator: sender {src!r} sent step {send_step} after step {last[src]}, expected "
@@ -208,14 +210,14 @@ class Emulator:
                     f"offset {send.offset_steps} steps, once, in order)"
                 )
             last[src] = send_step
-            complete[src] = send_step if send.period_steps == 1 else send.next_send(send_step + 1) - 1
+            complete[src] = send_step if every else send.next_send(send_step + 1) - 1
             for dst, decide, put, sign in outs:
                 deliver = decide(send_step)
                 if deliver is None:
-                    held.append((send_step, index, MessageRecord(send_step, src, dst, value, False, None)))
+                    held.append((send_step, index, record(send_step, src, dst, value, False, None)))
                 else:
-                    put(sign(RX.pack(send_step, deliver, value)))
-                    held.append((send_step, index, MessageRecord(send_step, src, dst, value, True, deliver)))
+                    put(sign(pack(send_step, deliver, value)))
+                    held.append((send_step, index, record(send_step, src, dst, value, True, deliver)))
             got = True
         if got:
             done = min(complete.values())

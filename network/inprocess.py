@@ -78,6 +78,8 @@ class InProcessNetwork:
                 self._stack.callback(port.close)
                 self.ports[name] = port
             self._senders = [(n, p.send) for n, p in self.ports.items()]
+            self._names = frozenset(self.ports)
+            self._receivers = [(n, p.receive) for n, p in self.ports.items()]
             connect_all(self.emulator, self.ports.values(), timeout)
         except BaseException:
             self._stack.close()
@@ -104,15 +106,16 @@ class InProcessNetwork:
         ``values`` holds every port's value at every step (the caller need not know
         send schedules); a port whose schedule skips ``step`` does not send it.
         """
-        if len(values) != len(self.ports) or not all(name in values for name in self.ports):
+        if values.keys() != self._names:
             # Checked before sending: a partial step would desynchronise the senders.
             missing = sorted(set(self.ports) - set(values))
             extra = sorted(set(values) - set(self.ports))
             raise ValueError(f"exchange at step {step}: missing values for {missing}, unknown ports {extra}")
         for name, send in self._senders:
             send(step, values[name])  # only at the port's send steps
-        self.emulator.pump(until_step=step, timeout=self.timeout)
-        return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
+        timeout = self.timeout
+        self.emulator.pump(until_step=step, timeout=timeout)
+        return {name: receive(step, timeout) for name, receive in self._receivers}
 
     @property
     def published(self) -> int:

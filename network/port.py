@@ -133,7 +133,7 @@ class Port:
         """
         if self._sends is not None and not self._sends(step):
             return False
-        self._publish(step, value)
+        self._tx_put(self._sign_tx(TX.pack(step, value)))   # _publish, inlined: once per step
         self.published += 1
         return True
 
