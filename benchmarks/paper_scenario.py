@@ -11,16 +11,23 @@ Not a test: it prints figures (and writes them as JSON with --json PATH).
    300 s, monolithic physics), and the communication step (run.step 0.1 vs 0.05) of the
    reference run against the closed form of gamma_13 = gamma_1 - gamma_3.
 
+With --before REV the co-simulation of git revision REV (a temporary worktree, its own FMUs)
+is timed too, in a child process per repeat, interleaved with the runs above, so before and
+after come from the same run of the benchmark; both results.csv are compared by hash.
+
 Run:  .venv/bin/python benchmarks/paper_scenario.py [--repeat 3] [--build-dir DIR] [--json PATH]
+                                                    [--before REV]
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
 import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -64,15 +71,66 @@ def time_cosim(build_dir: Path, overrides: tuple[str, ...] = (), sessions: str =
         wall = time.perf_counter() - started
         if outcome.error is not None:
             raise RuntimeError(f"co-simulation failed: {outcome.error}") from outcome.error
-        gammas = None
+        gammas, digest = None, None
         results = Path(tmp) / "results.csv"
         if results.is_file():
+            digest = hashlib.sha256(results.read_bytes()).hexdigest()
             header = results.read_text(encoding="utf-8").split("\n", 1)[0].split(",")
             data = np.loadtxt(results, delimiter=",", skiprows=1, ndmin=2)
             gammas = {c[: -len(".gamma")]: data[:, i] for i, c in enumerate(header) if c.endswith(".gamma")}
     s = outcome.summary
     return {"wall": wall, "loop_wall": s["wall_time"], "steps": s["steps"], "status": s["status"],
-            "gammas": gammas}
+            "gammas": gammas, "sha256": digest}
+
+
+# One timed co-simulation of the code in the worktree argv[1] (FMUs in argv[2]), after a warm-up.
+_BEFORE_CHILD = """
+import hashlib, json, sys, tempfile, time
+from pathlib import Path
+tree, build = Path(sys.argv[1]), Path(sys.argv[2])
+sys.path.insert(0, str(tree))
+from cosim.exit import before_loading_fmus, hard_exit
+before_loading_fmus()
+from cosim.run import RunOptions, run_scenario
+from fmus.build import build_all
+build_all(build)
+def once(overrides):
+    with tempfile.TemporaryDirectory(prefix="cpf-bench-before-") as tmp:
+        t0 = time.perf_counter()
+        o = run_scenario(tree / "scenarios" / "paper-fig5.toml", RunOptions(
+            out_dir=Path(tmp), build_dir=build, overrides=overrides, progress=False, plots=False))
+        wall = time.perf_counter() - t0
+        csv = Path(tmp) / "results.csv"
+        digest = hashlib.sha256(csv.read_bytes()).hexdigest() if csv.is_file() else None
+        return {"wall": wall, "loop_wall": o.summary["wall_time"], "steps": o.summary["steps"],
+                "status": o.summary["status"], "sha256": digest}
+once(("run.stop_time=10",))
+print(json.dumps(once(())), flush=True)
+hard_exit(0)
+"""
+
+
+class Before:
+    """The code of a git revision in a temporary worktree, timed in child processes."""
+
+    def __init__(self, rev: str):
+        self.rev = rev
+        self._tmp = tempfile.TemporaryDirectory(prefix="cpf-bench-before-")
+        self.tree = Path(self._tmp.name) / "tree"
+        subprocess.run(["git", "worktree", "add", "--detach", str(self.tree), rev], cwd=ROOT, check=True,
+                       capture_output=True)
+
+    def time_cosim(self) -> dict:
+        out = subprocess.run([sys.executable, "-c", _BEFORE_CHILD, str(self.tree), str(self.tree / "build")],
+                             cwd=self.tree, capture_output=True, text=True)
+        if out.returncode:
+            raise RuntimeError(f"the co-simulation of {self.rev} failed:\n{out.stderr[-4000:]}")
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    def close(self) -> None:
+        subprocess.run(["git", "worktree", "remove", "--force", str(self.tree)], cwd=ROOT, check=False,
+                       capture_output=True)
+        self._tmp.cleanup()
 
 
 class _Reference:
@@ -224,7 +282,18 @@ def main() -> None:
                     default=Path(os.environ.get("CPF_BUILD_DIR", str(ROOT / "build"))))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON here")
+    ap.add_argument("--before", metavar="REV", default=None,
+                    help="also time the co-simulation of this git revision, interleaved (same run)")
     args = ap.parse_args()
+    before = Before(args.before) if args.before else None
+    try:
+        _main(args, before)
+    finally:
+        if before is not None:
+            before.close()
+
+
+def _main(args: argparse.Namespace, before: Before | None) -> None:
     build_dir = args.build_dir.resolve()
     figures: dict = {"scenario": str(SCENARIO), "build_dir": str(build_dir), "repeat": args.repeat,
                      "cpu_count": os.cpu_count(), "jit": None}
@@ -249,7 +318,8 @@ def main() -> None:
     log(f"warm-up: co-sim 10 s in {warm_cosim:.1f} s, reference 10 s in {warm_ref:.1f} s (not timed below)")
 
     # 2. speed ---------------------------------------------------------------
-    co_walls, co_loops, ref_walls, per_port_walls = [], [], [], []
+    co_walls, co_loops, ref_walls, per_port_walls, before_walls, before_loops = [], [], [], [], [], []
+    before_last = None
     co_last, ref_last = None, None
     for i in range(args.repeat):   # interleaved, so a slow spell of the machine hits all three
         co_last = time_cosim(build_dir)
@@ -259,9 +329,15 @@ def main() -> None:
         ref_walls.append(w)
         per_port = time_cosim(build_dir, sessions="per-port")
         per_port_walls.append(per_port["wall"])
+        said = ""
+        if before is not None:
+            before_last = before.time_cosim()
+            before_walls.append(before_last["wall"])
+            before_loops.append(before_last["loop_wall"])
+            said = f", co-sim of {args.before} {before_last['wall']:.2f} s"
         log(f"  repeat {i + 1}/{args.repeat}: co-sim {co_last['wall']:.2f} s (master loop {co_last['loop_wall']:.2f} s, "
             f"{co_last['steps']} steps, {co_last['status']}), reference {w:.2f} s, "
-            f"co-sim with a Zenoh session per port {per_port['wall']:.2f} s")
+            f"co-sim with a Zenoh session per port {per_port['wall']:.2f} s{said}")
     steps = co_last["steps"]
     ref_steps = StepGrid.from_stop_time(scn.stop_time, scn.step).n_steps
     cs, ls, rs, ps = stats(co_walls), stats(co_loops), stats(ref_walls), stats(per_port_walls)
@@ -280,7 +356,15 @@ def main() -> None:
         "ratio_per_port_sessions": {"best": ps["best"] / rs["best"], "median": ps["median"] / rs["median"]},
         "max_abs_gamma_diff_cosim_vs_reference": agree,
         "targets": {"wall_s": TARGET_WALL, "ratio": TARGET_RATIO},
+        "results_sha256": co_last["sha256"],
     }
+    if before is not None:
+        bs, bl = stats(before_walls), stats(before_loops)
+        figures["speed"]["before"] = {
+            "rev": args.before, "cosim_wall_s": bs, "cosim_master_loop_s": bl,
+            "cosim_us_per_step": {"best": bs["best"] / steps * 1e6, "median": bs["median"] / steps * 1e6},
+            "ratio": {"best": bs["best"] / rs["best"], "median": bs["median"] / rs["median"]},
+            "results_sha256": before_last["sha256"], "same_results": before_last["sha256"] == co_last["sha256"]}
 
     # 3a. step halving (internal RK4 step), monolithic physics, one vehicle --------
     params = dict(scn.vehicles["auv1"])
@@ -332,6 +416,12 @@ def main() -> None:
         f"{sp['ratio_master_loop']['median']:10.2f}")
     log(f"{'ratio, a Zenoh session per port':34s}{sp['ratio_per_port_sessions']['best']:10.2f}"
         f"{sp['ratio_per_port_sessions']['median']:10.2f}   (cpf run --network-sessions per-port)")
+    if before is not None:
+        b = sp["before"]
+        log(f"{'co-sim of ' + args.before + ' [us/step]':34s}{b['cosim_us_per_step']['best']:10.0f}"
+            f"{b['cosim_us_per_step']['median']:10.0f}")
+        log(f"{'ratio of ' + args.before + ' / monolithic':34s}{b['ratio']['best']:10.2f}{b['ratio']['median']:10.2f}")
+        log(f"results.csv of {args.before} and of this tree: {'identical' if b['same_results'] else 'DIFFERENT'}")
     if agree is not None:
         log(f"co-sim vs reference, max |delta gamma| over the run: {agree:.3g}")
 
