@@ -12,6 +12,7 @@ from dataclasses import replace
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
+from ctypes import c_double
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
 from .instance import FmuError, InstanceBase
@@ -51,12 +52,19 @@ class Fmi2Instance(InstanceBase):
         self._call("enterInitializationMode", self._fmu.enterInitializationMode)
         self._call("exitInitializationMode", self._fmu.exitInitializationMode)
 
+    def _bare(self, fname: str):
+        """The hot path's call: `fname` without fmpy's argtypes (converting every argument costs
+        as much as the call), so callers pass ctypes objects only; and the component as one."""
+        fn = self._fmu.dll[fname]   # a new function object: fmpy's own keeps its argtypes
+        fn.restype = ctypes.c_int
+        return fn, ctypes.c_void_p(self._fmu.component)
+
     def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
         """A function returning the current values of `names` (one fmi2GetReal call)."""
         refs = self._refs(names, ("Real",), "real getter")
         vr = (ctypes.c_uint * len(refs))(*refs)
         out = (ctypes.c_double * len(refs))()
-        (get, comp), n, check = self._raw("fmi2GetReal"), len(refs), self._check
+        (get, comp), n, check = self._bare("fmi2GetReal"), ctypes.c_size_t(len(refs)), self._check
 
         def read() -> ctypes.Array:
             status = get(comp, vr, n, out)
@@ -69,7 +77,7 @@ class Fmi2Instance(InstanceBase):
         refs = self._refs(names, ("Real",), "real setter")
         vr = (ctypes.c_uint * len(refs))(*refs)
         buf = (ctypes.c_double * len(refs))()
-        (set_, comp), n, check = self._raw("fmi2SetReal"), len(refs), self._check
+        (set_, comp), n, check = self._bare("fmi2SetReal"), ctypes.c_size_t(len(refs)), self._check
 
         def write(values: Sequence[float]) -> None:
             buf[:] = values
@@ -82,7 +90,7 @@ class Fmi2Instance(InstanceBase):
         refs = self._refs(names, ("Boolean",), "boolean setter")
         vr = (ctypes.c_uint * len(refs))(*refs)
         buf = (ctypes.c_int * len(refs))()
-        (set_, comp), n, check = self._raw("fmi2SetBoolean"), len(refs), self._check
+        (set_, comp), n, check = self._bare("fmi2SetBoolean"), ctypes.c_size_t(len(refs)), self._check
 
         def write(values: Sequence[bool]) -> None:
             buf[:] = [1 if v else 0 for v in values]
@@ -106,9 +114,9 @@ class Fmi2CoSimulation(Fmi2Instance):
     def do_step(self, time: float, step: float) -> None:
         self._time = time
         if self._do_step is None:
-            self._do_step = self._raw("fmi2DoStep")
+            self._do_step = self._bare("fmi2DoStep")
         fn, comp = self._do_step
-        status = fn(comp, time, step, 1)
+        status = fn(comp, c_double(time), c_double(step), 1)
         if status > 1:
             raise FmuError(self.name, time, f"doStep from t = {time:.6g} s returned {status_name(status)}")
 
