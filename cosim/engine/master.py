@@ -189,6 +189,7 @@ class Master:
         self._valid: dict[str, list[bool] | None] = {sub.instance: None for sub in sys_.subscriptions}
         self._pubs = [(p.node, self._slot[(p.instance, p.variable)]) for p in sys_.publications]
         self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
+        self._do_steps = [(name, i.do_step) for name, i in inst.items()]
         self._wire_remote()
 
     def _place(self, keys: Sequence[tuple[str, str]]) -> None:
@@ -276,10 +277,13 @@ class Master:
         t = k * h
         self._k = k
         vals[0] = t
-        for read in self._reads:
-            self._read(*read)
+        for name, variables, getter, start, end in self._reads:   # _read, inlined
+            values = getter()[:]
+            if not isfinite(sum(values)):
+                self._not_finite(name, variables, values, "output")
+            vals[start:end] = values
             if trace:
-                trace("read", read[0], k)
+                trace("read", name, k)
         for group, keys in self._exports_start:
             self._export(k, group, keys)
         if self._pubs:
@@ -319,8 +323,8 @@ class Master:
         self.recorder.append(self._record_row(vals))
         if k == self.n_steps:
             return
-        for name, inst in self.instances.items():
-            inst.do_step(t, h)
+        for name, do_step in self._do_steps:
+            do_step(t, h)
             if trace:
                 trace("step", name, k)
 
