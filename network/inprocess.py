@@ -16,11 +16,30 @@ from network.auth import Intrusions, RunKey
 from network.emulator import Emulator
 from network.port import Port, connect_all
 from network.schedule import NetworkPlan
-from network.wire import MessageRecord
+from network.wire import MessageRecord, key_clock
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
 
 SESSION_LAYOUTS = ("shared", "per-port")
+
+
+class _Remembering:
+    """An opener that remembers the last sample it accepted: every port of the process gets the
+    emulator's watermark of a step, and bytes equal to bytes whose tag was right are genuine
+    (a replay of them is the port's to refuse: watermarks only grow)."""
+
+    def __init__(self, open_: Callable[[bytes], bytes | None]) -> None:
+        self._open = open_
+        self._data: bytes | None = None
+        self._payload: bytes | None = None
+
+    def __call__(self, data: bytes) -> bytes | None:
+        if data == self._data:
+            return self._payload
+        payload = self._open(data)
+        if payload is not None:
+            self._data, self._payload = data, payload
+        return payload
 
 
 class InProcessNetwork:
@@ -68,13 +87,15 @@ class InProcessNetwork:
             self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record, key=self.key,
                                      intrusions=self.intrusions)
             self._stack.callback(self.emulator.close)
+            clock_opener = _Remembering(self.key.opener(key_clock(run_id)))
             for name in plan.nodes:
                 session = self.session
                 if sessions == "per-port":
                     session = zenoh.open(peer_config(connect=[self.endpoint]))
                     self._stack.callback(session.close)
                 port = Port(session, run_id, name, plan.in_sources(name), self.freshness_steps,
-                            plan.send_schedule(name), key=self.key, intrusions=self.intrusions)
+                            plan.send_schedule(name), key=self.key, intrusions=self.intrusions,
+                            clock_opener=clock_opener)
                 self._stack.callback(port.close)
                 self.ports[name] = port
             self._senders = [(n, p.send) for n, p in self.ports.items()]

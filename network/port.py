@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import heapq
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import zenoh
 
@@ -43,6 +43,7 @@ class Port:
     so callers need not know the schedule. ``freshness_steps`` is how long a
     delivered message keeps its source present (see :meth:`receive`). ``key`` is the
     run's secret; refused samples go to ``intrusions`` (a fresh counter unless given).
+    ``clock_opener`` checks the watermark samples (default: an opener of the port's own).
     """
 
     def __init__(
@@ -56,6 +57,7 @@ class Port:
         *,
         key: RunKey,
         intrusions: Intrusions | None = None,
+        clock_opener: Callable[[bytes], bytes | None] | None = None,
     ) -> None:
         chunk(run_id, "run_id")
         self.name = chunk(name, "port name")
@@ -74,7 +76,9 @@ class Port:
         self._pending: list[tuple[int, int, str, float]] = []  # heap by deliver_step
         self._newest: dict[str, tuple[int, int, float]] = {}  # src -> (send, deliver, value)
         self._clock_w = -(2**63)
-        self._open_clock = key.opener(key_clock(run_id))
+        # The ports of one process may share one (see network/inprocess.py): the same watermark
+        # sample then has its tag checked once, not once per port.
+        self._open_clock = key.opener(key_clock(run_id)) if clock_opener is None else clock_opener
         self._sign_tx = key.signer(key_tx(run_id, name))
         self._ack_key = key_ack(run_id, name)
         self._hello_payload = key.sign(key_hello(run_id, name), b"")
