@@ -13,7 +13,8 @@ Not a test: it prints figures (and writes them as JSON with --json PATH).
 
 With --before REV the co-simulation of git revision REV (a temporary worktree, its own FMUs)
 is timed too, in a child process per repeat, interleaved with the runs above, so before and
-after come from the same run of the benchmark; both results.csv are compared by hash.
+after come from the same run of the benchmark; this tree's co-simulation is timed the same way
+(a child process each repeat), so the two sides are measured alike; results.csv compared by hash.
 
 Run:  .venv/bin/python benchmarks/paper_scenario.py [--repeat 3] [--build-dir DIR] [--json PATH]
                                                     [--before REV]
@@ -120,11 +121,14 @@ class Before:
         subprocess.run(["git", "worktree", "add", "--detach", str(self.tree), rev], cwd=ROOT, check=True,
                        capture_output=True)
 
-    def time_cosim(self) -> dict:
-        out = subprocess.run([sys.executable, "-c", _BEFORE_CHILD, str(self.tree), str(self.tree / "build")],
-                             cwd=self.tree, capture_output=True, text=True)
+    def time_cosim(self, tree: Path | None = None, build_dir: Path | None = None) -> dict:
+        """One timed run of REV (default) or of `tree` with its FMUs in `build_dir`."""
+        tree = self.tree if tree is None else tree
+        build_dir = tree / "build" if build_dir is None else build_dir
+        out = subprocess.run([sys.executable, "-c", _BEFORE_CHILD, str(tree), str(build_dir)],
+                             cwd=tree, capture_output=True, text=True)
         if out.returncode:
-            raise RuntimeError(f"the co-simulation of {self.rev} failed:\n{out.stderr[-4000:]}")
+            raise RuntimeError(f"the co-simulation of {tree} failed:\n{out.stderr[-4000:]}")
         return json.loads(out.stdout.strip().splitlines()[-1])
 
     def close(self) -> None:
@@ -319,6 +323,7 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
 
     # 2. speed ---------------------------------------------------------------
     co_walls, co_loops, ref_walls, per_port_walls, before_walls, before_loops = [], [], [], [], [], []
+    child_walls: list[float] = []
     before_last = None
     co_last, ref_last = None, None
     for i in range(args.repeat):   # interleaved, so a slow spell of the machine hits all three
@@ -334,7 +339,9 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
             before_last = before.time_cosim()
             before_walls.append(before_last["wall"])
             before_loops.append(before_last["loop_wall"])
-            said = f", co-sim of {args.before} {before_last['wall']:.2f} s"
+            child_walls.append(before.time_cosim(ROOT, build_dir)["wall"])
+            said = (f", co-sim of {args.before} {before_last['wall']:.2f} s and of this tree "
+                    f"{child_walls[-1]:.2f} s (child processes)")
         log(f"  repeat {i + 1}/{args.repeat}: co-sim {co_last['wall']:.2f} s (master loop {co_last['loop_wall']:.2f} s, "
             f"{co_last['steps']} steps, {co_last['status']}), reference {w:.2f} s, "
             f"co-sim with a Zenoh session per port {per_port['wall']:.2f} s{said}")
@@ -359,7 +366,11 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
         "results_sha256": co_last["sha256"],
     }
     if before is not None:
-        bs, bl = stats(before_walls), stats(before_loops)
+        bs, bl, hs = stats(before_walls), stats(before_loops), stats(child_walls)
+        figures["speed"]["child_processes"] = {
+            "this_tree_wall_s": hs, "before_wall_s": bs,
+            "this_tree_us_per_step": {"best": hs["best"] / steps * 1e6, "median": hs["median"] / steps * 1e6},
+            "ratio_this_tree": {"best": hs["best"] / rs["best"], "median": hs["median"] / rs["median"]}}
         figures["speed"]["before"] = {
             "rev": args.before, "cosim_wall_s": bs, "cosim_master_loop_s": bl,
             "cosim_us_per_step": {"best": bs["best"] / steps * 1e6, "median": bs["median"] / steps * 1e6},
@@ -421,6 +432,10 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
         log(f"{'co-sim of ' + args.before + ' [us/step]':34s}{b['cosim_us_per_step']['best']:10.0f}"
             f"{b['cosim_us_per_step']['median']:10.0f}")
         log(f"{'ratio of ' + args.before + ' / monolithic':34s}{b['ratio']['best']:10.2f}{b['ratio']['median']:10.2f}")
+        c = sp["child_processes"]
+        log(f"{'this tree, same child [us/step]':34s}{c['this_tree_us_per_step']['best']:10.0f}"
+            f"{c['this_tree_us_per_step']['median']:10.0f}")
+        log(f"{'ratio, this tree same child':34s}{c['ratio_this_tree']['best']:10.2f}{c['ratio_this_tree']['median']:10.2f}")
         log(f"results.csv of {args.before} and of this tree: {'identical' if b['same_results'] else 'DIFFERENT'}")
     if agree is not None:
         log(f"co-sim vs reference, max |delta gamma| over the run: {agree:.3g}")
