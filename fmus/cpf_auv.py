@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
@@ -20,6 +21,7 @@ from cpf_fmu_support import (FastRealGetters, boolean_parameter, guarded, intege
                              real_parameter, register_parameters)
 
 from_params = physics.params
+_sum = np.add.reduce   # a.sum() without its Python wrapper: the same reduction
 cl = physics.closed_loop
 
 class CpfAuv(FastRealGetters, Fmi2Slave):
@@ -78,7 +80,7 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         if advance is None:
             advance = self._steppers[step_size] = self._stepper(step_size)
         y, out = advance(self._y, self.v_r)  # outputs computed in the same kernel call
-        if not math.isfinite(y.sum()):
+        if not math.isfinite(_sum(y)):
             self.log(f"state is not finite at t = {current_time + step_size:.6g} s: {y.tolist()}",
                      Fmi2Status.error)
             return False

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
@@ -26,6 +27,7 @@ except ImportError:  # in the source tree
 from cpf_fmu_support import FastRealGetters, guarded, list_outputs, real_parameter, register_parameters
 
 from_params = physics.params
+_sum = np.add.reduce   # a.sum() without its Python wrapper: the same reduction
 
 
 class CpfVehicle(FastRealGetters, Fmi2Slave):
@@ -58,7 +60,7 @@ class CpfVehicle(FastRealGetters, Fmi2Slave):
     @guarded
     def do_step(self, current_time: float, step_size: float) -> bool:
         x, out = split.vehicle_advance(self._x, self._forces, step_size, self._internal_step, self._vp)
-        if not math.isfinite(x.sum()):
+        if not math.isfinite(_sum(x)):
             self.log(f"state is not finite at t = {current_time + step_size:.6g} s with forces "
                      f"{self._forces}: {x.tolist()}", Fmi2Status.error)
             return False

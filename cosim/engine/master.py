@@ -185,7 +185,8 @@ class Master:
         self._received: dict[str, list[float]] = {name: [] for name in inst}
         for sub in sys_.subscriptions:
             self._subs.append((sub.node, [s for s, _, _ in sub.slots],
-                               inst[sub.instance].boolean_setter([b for _, _, b in sub.slots]), sub.instance))
+                               inst[sub.instance].boolean_setter([b for _, _, b in sub.slots]), sub.instance,
+                               [0.0] * len(sub.slots), [False] * len(sub.slots)))
         self._valid: dict[str, list[bool] | None] = {sub.instance: None for sub in sys_.subscriptions}
         self._pubs = [(p.node, self._slot[(p.instance, p.variable)]) for p in sys_.publications]
         self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
@@ -291,10 +292,13 @@ class Master:
             self.last_exchanged = k
             if trace:
                 trace("exchange", "network", k)
-            for node, srcs, set_valid, name in self._subs:
-                got = delivered.get(node, {})
-                self._received[name] = [got[s][0] if s in got else 0.0 for s in srcs]
-                valid = [s in got for s in srcs]
+            for node, srcs, set_valid, name, nothing, none_valid in self._subs:
+                got = delivered.get(node)
+                if got:
+                    self._received[name] = [got[s][0] if s in got else 0.0 for s in srcs]
+                    valid = [s in got for s in srcs]
+                else:   # nothing fresh (an outage): the lists of that case, made once
+                    self._received[name], valid = nothing, none_valid
                 if valid != self._valid[name]:
                     set_valid(valid)
                     self._valid[name] = valid
