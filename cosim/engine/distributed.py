@@ -57,6 +57,7 @@ from .system import RemoteGroup, System, feedthrough_order
 CMD = struct.Struct("<q")
 REPLY_HEAD = struct.Struct("<qq")
 STOP = -1
+GONE_GRACE_S = 1.0   # s to wait for a vanished node's last reply (its error) before blaming the token
 
 
 class NodeFailure(RuntimeError):
@@ -255,6 +256,7 @@ class DistributedMaster:
         self._stop_requested = False
         self._alive: set[str] = set()
         self._closing = self._closed = False
+        self._running = False   # in the stepping loop, which handles a node's vanishing itself
         self._procs: list[subprocess.Popen] = []
         self._events: queue.SimpleQueue = queue.SimpleQueue()
         self._parts = split_system(system, self.placement)   # bad placement: before any session
@@ -321,10 +323,13 @@ class DistributedMaster:
                 pass
         elif kind == "gone":
             self._alive.discard(name)
-            if name in self._links and not self._closing:
-                raise NodeFailure(f"node '{name}' is gone (liveliness token dropped) at t = "
-                                  f"{self.grid.time(self.steps_done):.6g} s (step {self.steps_done})")
+            if name in self._links and not self._closing and not self._running:
+                raise self._gone(name)
         return kind, name, payload
+
+    def _gone(self, name: str) -> NodeFailure:
+        return NodeFailure(f"node '{name}' is gone (liveliness token dropped) at t = "
+                           f"{self.grid.time(self.steps_done):.6g} s (step {self.steps_done})")
 
     def join(self) -> None:
         """Wait for every node, send each its share, wait until all are initialised."""
@@ -408,19 +413,30 @@ class DistributedMaster:
         expect = {name: 0 for name in self._links}   # each node answers its steps in order
         issued = done = 0                            # next step to command / to record
         deadline = time.monotonic() + self.options.step_timeout
+        # A failing node replies with its error and exits. The run then ends, but first keeps the
+        # rows of every step before the failing one (the other nodes' replies may still be on
+        # their way), and a vanished node's last reply may arrive after its token's drop.
+        failure: NodeFailure | None = None
+        fail_step, fail_by = n + 1, 0.0
+        self._running = True
         while done <= n:
+            if failure is not None and (done >= fail_step or time.monotonic() > fail_by):
+                raise failure
             if self._stop_requested:
                 raise KeyboardInterrupt(f"interrupted at t = {done * h:.6g} s (step {done})")
             self.emulator.pump()   # before commanding: the nodes find the newest watermark
-            while issued <= n and issued < done + window:
+            while failure is None and issued <= n and issued < done + window:
                 for link in self._links.values():
                     link.put_cmd(issued)
                 rows[issued] = [issued * h] + [0.0] * (width - 1)
                 pending[issued] = set(self._links)
                 issued += 1
             event = self._event(self._poll)
+            if event is not None and event[0] == "gone" and event[1] in self._links and failure is None:
+                failure, fail_by = self._gone(event[1]), time.monotonic() + GONE_GRACE_S   # its error may follow
+                continue
             if event is None or event[0] != "reply":
-                if time.monotonic() > deadline:
+                if failure is None and time.monotonic() > deadline:
                     raise NodeFailure(f"node(s) {', '.join(sorted(pending[done]))} did not answer step {done} "
                                       f"(t = {done * h:.6g} s) within {self.options.step_timeout} s")
                 continue
@@ -431,8 +447,12 @@ class DistributedMaster:
                                      f"step {step} again after step {expect[name] - 1} (a replay)")
                 continue
             if status != 0:
-                raise NodeFailure(f"node '{name}' failed at t = {step * h:.6g} s: "
-                                  f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}")
+                failure, fail_step = NodeFailure(f"node '{name}' failed at t = {step * h:.6g} s: "
+                                                 f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}"), step
+                fail_by = time.monotonic() + GONE_GRACE_S
+                continue
+            if step >= fail_step:   # after the failing step: not recorded
+                continue
             if step != expect[name]:
                 raise NodeFailure(f"node '{name}' answered step {step}, expected step {expect[name]}")
             expect[name] += 1
@@ -450,6 +470,8 @@ class DistributedMaster:
                     progress.update(min(100, n - progress.n))
                 done += 1
                 deadline = time.monotonic() + self.options.step_timeout
+        if failure is not None:
+            raise failure
         return self.steps_done
 
     def close(self, grace: float = 2.0) -> None:
