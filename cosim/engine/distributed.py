@@ -234,6 +234,62 @@ class _NodeLink:
         undeclare_all((self.cmd, self.setup, *self.subs))
 
 
+class _Steps:
+    """The distributed master's book of steps: commanded, answered by which node, complete.
+
+    A failing node replies with its error and exits. The run then ends, but first keeps the rows
+    of every step before the failing one (the other nodes' replies may still be on their way);
+    a vanished node's last reply may arrive after the drop of its token, and then wins."""
+
+    def __init__(self, grid: StepGrid, width: int, nodes: Sequence[str]):
+        self.grid, self.width, self.nodes = grid, width, tuple(nodes)
+        self.rows: dict[int, list[float]] = {}
+        self.pending: dict[int, set[str]] = {}
+        self.expect = {name: 0 for name in nodes}   # each node answers its steps in order
+        self.issued = self.done = 0                 # next step to command / to record
+        self.failure: NodeFailure | None = None
+        self.fail_step, self.fail_by = grid.n_steps + 1, 0.0
+
+    def may_issue(self, n_steps: int, window: int) -> bool:
+        return self.failure is None and self.issued <= n_steps and self.issued < self.done + window
+
+    def issue(self) -> None:
+        k = self.issued
+        self.rows[k] = [k * self.grid.step] + [0.0] * (self.width - 1)
+        self.pending[k] = set(self.nodes)
+        self.issued += 1
+
+    def fail(self, failure: NodeFailure, step: int | None = None) -> None:
+        """A node's error (at `step`) replaces a vanished-node failure; the first error stays."""
+        if step is not None and (self.failure is None or self.fail_step > self.grid.n_steps):
+            self.failure, self.fail_step = failure, step
+        elif self.failure is None:
+            self.failure = failure
+        else:
+            return
+        self.fail_by = time.monotonic() + GONE_GRACE_S
+
+    def raise_if_over(self, at_end: bool = False) -> None:
+        if self.failure is not None and (at_end or self.done >= self.fail_step or time.monotonic() > self.fail_by):
+            raise self.failure
+
+    def fill(self, name: str, step: int, values: Sequence[float], slots: Sequence[int]) -> None:
+        self.expect[name] += 1
+        row = self.rows[step]
+        for j, v in zip(slots, values):
+            row[j + 1] = v
+        self.pending[step].discard(name)
+
+    def complete(self) -> list[tuple[int, list[float]]]:
+        """(step, row) of the rows every node has answered, in order, oldest first."""
+        out = []
+        while self.done in self.pending and not self.pending[self.done]:
+            del self.pending[self.done]
+            out.append((self.done, self.rows.pop(self.done)))
+            self.done += 1
+        return out
+
+
 class DistributedMaster:
     """The driver of a distributed run (cosim.engine.driver.Driver): opens the master's
     session and the network emulator, starts or awaits the nodes, drives them over the step
@@ -407,72 +463,60 @@ class DistributedMaster:
         overlapping the round trips with the nodes' work is safe.  The window
         is capped at the network's minimum delay: within it a node never waits for the
         emulator (with zero delay every step waits for all, as in strict lockstep)."""
-        h, width, n, window = self.grid.step, len(self.recorder.columns), self.n_steps, self.window
-        rows: dict[int, list[float]] = {}
-        pending: dict[int, set[str]] = {}
-        expect = {name: 0 for name in self._links}   # each node answers its steps in order
-        issued = done = 0                            # next step to command / to record
+        steps = _Steps(self.grid, len(self.recorder.columns), list(self._links))
         deadline = time.monotonic() + self.options.step_timeout
-        # A failing node replies with its error and exits. The run then ends, but first keeps the
-        # rows of every step before the failing one (the other nodes' replies may still be on
-        # their way), and a vanished node's last reply may arrive after its token's drop.
-        failure: NodeFailure | None = None
-        fail_step, fail_by = n + 1, 0.0
         self._running = True
-        while done <= n:
-            if failure is not None and (done >= fail_step or time.monotonic() > fail_by):
-                raise failure
+        while steps.done <= self.n_steps:
+            steps.raise_if_over()
             if self._stop_requested:
-                raise KeyboardInterrupt(f"interrupted at t = {done * h:.6g} s (step {done})")
+                raise KeyboardInterrupt(f"interrupted at t = {steps.done * self.grid.step:.6g} s (step {steps.done})")
             self.emulator.pump()   # before commanding: the nodes find the newest watermark
-            while failure is None and issued <= n and issued < done + window:
+            while steps.may_issue(self.n_steps, self.window):
                 for link in self._links.values():
-                    link.put_cmd(issued)
-                rows[issued] = [issued * h] + [0.0] * (width - 1)
-                pending[issued] = set(self._links)
-                issued += 1
+                    link.put_cmd(steps.issued)
+                steps.issue()
             event = self._event(self._poll)
-            if event is not None and event[0] == "gone" and event[1] in self._links and failure is None:
-                failure, fail_by = self._gone(event[1]), time.monotonic() + GONE_GRACE_S   # its error may follow
+            if event is not None and event[0] == "gone" and event[1] in self._links:
+                steps.fail(self._gone(event[1]))   # its error reply may still follow
                 continue
             if event is None or event[0] != "reply":
-                if failure is None and time.monotonic() > deadline:
-                    raise NodeFailure(f"node(s) {', '.join(sorted(pending[done]))} did not answer step {done} "
-                                      f"(t = {done * h:.6g} s) within {self.options.step_timeout} s")
+                if steps.failure is None and time.monotonic() > deadline:
+                    raise NodeFailure(f"node(s) {', '.join(sorted(steps.pending[steps.done]))} did not answer "
+                                      f"step {steps.done} (t = {steps.done * self.grid.step:.6g} s) within "
+                                      f"{self.options.step_timeout} s")
                 continue
-            _, name, data = event
-            step, status = REPLY_HEAD.unpack_from(data)
-            if step < expect[name]:   # signed, so a copy of an answer already counted
-                self.intrusions.drop(key(self.run_id, "node", name, "reply"),
-                                     f"step {step} again after step {expect[name] - 1} (a replay)")
-                continue
-            if status != 0:
-                failure, fail_step = NodeFailure(f"node '{name}' failed at t = {step * h:.6g} s: "
-                                                 f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}"), step
-                fail_by = time.monotonic() + GONE_GRACE_S
-                continue
-            if step >= fail_step:   # after the failing step: not recorded
-                continue
-            if step != expect[name]:
-                raise NodeFailure(f"node '{name}' answered step {step}, expected step {expect[name]}")
-            expect[name] += 1
-            values = struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size)
-            row = rows[step]
-            for j, v in zip(self._slots[name], values):
-                row[j + 1] = v
-            pending[step].discard(name)
-            while done in pending and not pending[done]:
-                del pending[done]
-                self.recorder.append(rows.pop(done))
-                self.last_exchanged = done
-                self.steps_done = done if done == n else done + 1
-                if progress is not None and done % 100 == 0:
-                    progress.update(min(100, n - progress.n))
-                done += 1
+            if self._reply(steps, event[1], event[2]):
+                for k, row in steps.complete():
+                    self._record(k, row, progress)
                 deadline = time.monotonic() + self.options.step_timeout
-        if failure is not None:
-            raise failure
+        steps.raise_if_over(at_end=True)
         return self.steps_done
+
+    def _reply(self, steps: _Steps, name: str, data: bytes) -> bool:
+        """Take one node's answer; True when it filled part of a row."""
+        step, status = REPLY_HEAD.unpack_from(data)
+        if step < steps.expect[name]:   # signed, so a copy of an answer already counted
+            self.intrusions.drop(key(self.run_id, "node", name, "reply"),
+                                 f"step {step} again after step {steps.expect[name] - 1} (a replay)")
+            return False
+        if status != 0:
+            steps.fail(NodeFailure(f"node '{name}' failed at t = {step * self.grid.step:.6g} s: "
+                                   f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}"), step)
+            return False
+        if step >= steps.fail_step:   # after the failing step: not recorded
+            return False
+        if step != steps.expect[name]:
+            raise NodeFailure(f"node '{name}' answered step {step}, expected step {steps.expect[name]}")
+        steps.fill(name, step, struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size),
+                   self._slots[name])
+        return True
+
+    def _record(self, k: int, row: list[float], progress) -> None:
+        self.recorder.append(row)
+        self.last_exchanged = k
+        self.steps_done = k if k == self.n_steps else k + 1
+        if progress is not None and k % 100 == 0:
+            progress.update(min(100, self.n_steps - progress.n))
 
     def close(self, grace: float = 2.0) -> None:
         """Stop every node, give them `grace` s to leave (their tokens drop), undeclare, close
