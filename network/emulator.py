@@ -65,6 +65,7 @@ from network.wire import (
     key_rx,
     key_tx,
     pause,
+    poll_until,
     publisher,
     subscriber,
 )
@@ -253,24 +254,17 @@ class Emulator:
         self.serve_handshake()  # a port elsewhere may still be waiting for its ack
         if until_step is None or self._watermark >= until_step:
             return self._watermark
-        deadline = time.monotonic() + timeout
-        polls = 0
-        while True:
-            pause(polls)
-            polls += 1
-            self._drain()
-            if self._watermark >= until_step:
-                return self._watermark
-            if time.monotonic() > deadline:
-                self.serve_handshake()
-                needed = until_step - self._min_delay
-                missing = ", ".join(
-                    f"{s} (last step {self._last[s]})" for s, c in self._complete.items() if c < needed
-                )
-                raise NetworkTimeout(
-                    f"emulator: messages of step {needed} missing from sender(s) {missing} "
-                    f"after {timeout} s (needed for watermark >= {until_step})"
-                )
+        if not poll_until(self._drain, lambda: self._watermark >= until_step, timeout):
+            self.serve_handshake()
+            needed = until_step - self._min_delay
+            missing = ", ".join(
+                f"{s} (last step {self._last[s]})" for s, c in self._complete.items() if c < needed
+            )
+            raise NetworkTimeout(
+                f"emulator: messages of step {needed} missing from sender(s) {missing} "
+                f"after {timeout} s (needed for watermark >= {until_step})"
+            )
+        return self._watermark
 
     def close(self) -> None:
         """Hand over held records, undeclare everything (idempotent; the session stays open)."""

@@ -30,6 +30,7 @@ from network.wire import (
     key_rx,
     key_tx,
     pause,
+    poll_until,
     publisher,
     subscriber,
 )
@@ -191,20 +192,11 @@ class Port:
         reported while ``step - deliver_step < freshness_steps``.
         """
         self._poll_clock()  # always: an undrained channel would eventually stall the emulator
-        if self._clock_w < step:
-            deadline = time.monotonic() + timeout
-            polls = 0
-            while True:
-                pause(polls)
-                polls += 1
-                self._poll_clock()
-                if self._clock_w >= step:
-                    break
-                if time.monotonic() > deadline:
-                    raise NetworkTimeout(
-                        f"port {self.name!r}: no clock >= step {step} from the emulator within "
-                        f"{timeout} s (last watermark seen: {self._clock_w})"
-                    )
+        if self._clock_w < step and not poll_until(self._poll_clock, lambda: self._clock_w >= step, timeout):
+            raise NetworkTimeout(
+                f"port {self.name!r}: no clock >= step {step} from the emulator within "
+                f"{timeout} s (last watermark seen: {self._clock_w})"
+            )
         # Rx after clock: every delivery due by the watermark is already in the channel.
         self._poll_rx()
         pending = self._pending

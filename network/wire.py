@@ -21,7 +21,7 @@ from __future__ import annotations
 import struct
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import zenoh
 
@@ -105,6 +105,20 @@ def subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:
 def pause(polls: int) -> None:
     # Yield first (a loopback hop is ~0.1 ms), then sleep briefly to not burn a core.
     time.sleep(0 if polls < _SPIN_POLLS else 50e-6)
+
+
+def poll_until(poll: Callable[[], object], ready: Callable[[], bool], timeout: float) -> bool:
+    """Call `poll` (pausing between calls) until `ready()`; False after `timeout` s."""
+    deadline = time.monotonic() + timeout
+    polls = 0
+    while True:
+        pause(polls)
+        polls += 1
+        poll()
+        if ready():
+            return True
+        if time.monotonic() > deadline:
+            return False
 
 
 class Entities:
