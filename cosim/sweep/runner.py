@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .cases import Case, code_version, expand
 from .spec import Sweep, load_sweep
-from .tables import RUN_FIELDS, aggregate, run_metrics, summary_fields, write_csv, write_parquet
+from .tables import RUN_FIELDS, aggregate, cell, run_metrics, summary_fields, write_csv, write_parquet
 from .worker import CasePayload, CaseResult, run_case
 
 
@@ -53,7 +53,7 @@ def is_done(out: Path, case: Case) -> bool:
         return False
 
 
-def _row(sweep: Sweep, case: Case, summary: dict, theory: dict, status: str, error: str | None) -> dict:
+def _row(case: Case, summary: dict, theory: dict, status: str, error: str | None) -> dict:
     row = {"case_id": case.case_id, "seed": case.seed, "status": status,
            "error": None if error is None else error.splitlines()[0][:500]}
     row.update(dict(case.point))
@@ -61,7 +61,7 @@ def _row(sweep: Sweep, case: Case, summary: dict, theory: dict, status: str, err
     return row
 
 
-def _stored_row(sweep: Sweep, out: Path, case: Case) -> dict | None:
+def _stored_row(out: Path, case: Case) -> dict | None:
     folder = _case_dir(out, case)
     try:
         summary = json.loads((folder / "summary.json").read_text())
@@ -70,10 +70,10 @@ def _stored_row(sweep: Sweep, out: Path, case: Case) -> dict | None:
             info = json.loads((folder / "case.json").read_text())
         except (OSError, ValueError):
             return None
-        return _row(sweep, case, {}, {}, info.get("status", "error"), info.get("error"))
+        return _row(case, {}, {}, info.get("status", "error"), info.get("error"))
     theory_path = folder / "theory.json"
     theory = json.loads(theory_path.read_text()) if theory_path.is_file() else {}
-    return _row(sweep, case, summary, theory, summary.get("status", "failed"), summary.get("error"))
+    return _row(case, summary, theory, summary.get("status", "failed"), summary.get("error"))
 
 
 def _store(out: Path, case: Case, result: CaseResult) -> None:
@@ -137,7 +137,7 @@ def _run_pending(sweep: Sweep, pending: list[Case], options: SweepOptions, out: 
             except Exception as exc:   # a lost worker beyond its retry, a crash in the worker
                 result = CaseResult(case.case_id, "error", f"{type(exc).__name__}: {exc}")
             _store(out, case, result)
-            row = _row(sweep, case, result.summary, result.theory, result.status, result.error)
+            row = _row(case, result.summary, result.theory, result.status, result.error)
             runs_csv.append(row)
             completed += result.status == "completed"
             failed += result.status != "completed"
@@ -165,8 +165,7 @@ class _RunsLog:
         self._file.flush()
 
     def append(self, row: dict) -> None:
-        from .tables import _cell
-        self._write([_cell(row.get(h)) for h in self.header])
+        self._write([cell(row.get(h)) for h in self.header])
 
     def close(self) -> None:
         self._file.close()
@@ -199,7 +198,7 @@ def run_sweep(path: Path, options: SweepOptions) -> SweepOutcome:
         (out / "runs.csv").unlink(missing_ok=True)   # rewritten complete below; meanwhile a row per case
         runs_csv = _RunsLog(out / "runs.csv", header)
         for case in cases:
-            if case not in pending and (row := _stored_row(sweep, out, case)) is not None:
+            if case not in pending and (row := _stored_row(out, case)) is not None:
                 runs_csv.append(row)
         try:
             completed, failed = _run_pending(sweep, pending, options, out, runs_csv, meta)
@@ -207,7 +206,7 @@ def run_sweep(path: Path, options: SweepOptions) -> SweepOutcome:
             interrupted = True
         finally:
             runs_csv.close()
-    rows = [r for r in (_stored_row(sweep, out, c) for c in cases) if r is not None]
+    rows = [r for r in (_stored_row(out, c) for c in cases) if r is not None]
     write_csv(out / "runs.csv", header, rows)
     summary_rows = aggregate(rows, axes)
     write_csv(out / "summary.csv", summary_fields(axes), summary_rows)

@@ -49,7 +49,8 @@ def run_metrics(summary: Mapping, theory: Mapping) -> dict:
     }
 
 
-def _cell(value) -> str:
+def cell(value) -> str:
+    """A table cell: empty for None, repr for floats (reads back to the same double)."""
     if value is None:
         return ""
     return repr(value) if isinstance(value, float) else str(value)
@@ -61,7 +62,7 @@ def write_csv(path: Path, header: Sequence[str], rows: Iterable[Mapping]) -> Non
         writer = csv.writer(f)
         writer.writerow(header)
         for row in rows:
-            writer.writerow([_cell(row.get(h)) for h in header])
+            writer.writerow([cell(row.get(h)) for h in header])
     tmp.replace(path)   # a reader never sees half a table
 
 
