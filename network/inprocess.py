@@ -120,20 +120,27 @@ class InProcessNetwork:
             return session, endpoint
         raise AssertionError("unreachable")
 
-    def exchange(self, step: int, values: Mapping[str, float]) -> dict[str, dict[str, tuple[float, int]]]:
+    def exchange(self, step: int, values: Mapping[str, float],
+                 positions: Mapping[str, tuple[float, float, float]] | None = None,
+                 ) -> dict[str, dict[str, tuple[float, int]]]:
         """Send the value of ``step`` of every port that sends at ``step``, relay, and return
         ``{dst: {src: (value, send_step)}}``.
 
         ``values`` holds every port's value at every step (the caller need not know
         send schedules); a port whose schedule skips ``step`` does not send it.
+        ``positions``: every port's (x, y, z) (NED m) at ``step``, for an acoustic channel.
         """
         if values.keys() != self._names:
             # Checked before sending: a partial step would desynchronise the senders.
             missing = sorted(set(self.ports) - set(values))
             extra = sorted(set(values) - set(self.ports))
             raise ValueError(f"exchange at step {step}: missing values for {missing}, unknown ports {extra}")
-        for name, send in self._senders:
-            send(step, values[name])  # only at the port's send steps
+        if positions is None:
+            for name, send in self._senders:
+                send(step, values[name])  # only at the port's send steps
+        else:
+            for name, send in self._senders:
+                send(step, values[name], positions[name])
         timeout = self.timeout
         self.emulator.pump(until_step=step, timeout=timeout)
         return {name: receive(step, timeout) for name, receive in self._receivers}

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal
 
+from .acoustic.channel import AcousticChannel
 from .links import AlwaysUp, GraphSwitching, LinkSchedule
 from .loss import Jitter, LossModel
 
@@ -237,6 +238,11 @@ class NetworkPlan:
     ``freshness_steps`` is how many steps a delivered message keeps its sender
     present at the receiver (1: only at the delivery step); ``switching`` is the
     graph sequence the link states came from, if any (for analysis tools).
+    ``channel``: an acoustic channel (network/acoustic/, docs/channel.md) or None (the schedule
+    models). With a channel every node reports every step, the MAC decides when it transmits,
+    the channel the delays and losses; the links' topology and state schedules still gate
+    (cause "schedule"), their loss models still apply (cause "loss"); their delays and jitter
+    are the channel's; deliveries are at least one step after the send step.
     """
 
     links: Mapping[tuple[str, str], Link]
@@ -246,6 +252,7 @@ class NetworkPlan:
     freshness_steps: int = 1
     seed: int = 0
     switching: GraphSwitching | None = None
+    channel: AcousticChannel | None = None
     _out: Mapping[str, tuple[Link, ...]] = field(init=False, repr=False, compare=False)
     _in: Mapping[str, tuple[str, ...]] = field(init=False, repr=False, compare=False)
     _deciders: Mapping[tuple[str, str], Decider] = field(init=False, repr=False, compare=False)
@@ -269,6 +276,11 @@ class NetworkPlan:
         if isinstance(self.freshness_steps, bool) or self.freshness_steps < 1:
             raise ValueError(f"freshness_steps must be >= 1, got {self.freshness_steps}")
         send = {n: self.send.get(n, EVERY_STEP) for n in nodes}
+        if self.channel is not None:
+            if any(not s.every_step for s in send.values()):
+                raise ValueError("with an acoustic channel every node reports every step (the MAC decides "
+                                 "when it transmits): no send schedules")
+            self.channel.check_nodes(nodes)
         # Frozen: freeze the mappings too and precompute the per-node indexes once.
         object.__setattr__(self, "links", MappingProxyType(dict(self.links)))
         object.__setattr__(self, "nodes", nodes)
@@ -293,12 +305,16 @@ class NetworkPlan:
 
     @property
     def min_delay_steps(self) -> int:
-        """Smallest delay over all links (0 without links): how far ahead deliveries are known."""
+        """Smallest delay over all links (0 without links): how far ahead deliveries are known.
+        With a channel: 1 (a packet needs airtime; see network/acoustic/engine.py)."""
+        if self.channel is not None:
+            return 1
         return min((l.min_delay_steps for l in self.links.values()), default=0)
 
     @property
     def max_delay_steps(self) -> int:
-        """Largest base delay plus jitter over all links (0 without links)."""
+        """Largest base delay plus jitter over all links (0 without links; None-free: with a
+        channel the links' own figures, the channel's delays are not bounded in steps here)."""
         return max((l.max_delay_steps for l in self.links.values()), default=0)
 
     def send_schedule(self, node: str) -> SendSchedule:

@@ -20,6 +20,7 @@ from network.wire import (
     CLOCK,
     RX,
     TX,
+    TXP,
     HELLO_PERIOD_S,
     Entities,
     NetworkTimeout,
@@ -130,15 +131,19 @@ class Port:
             pause(polls)
             polls += 1
 
-    def send(self, step: int, value: float) -> bool:
+    def send(self, step: int, value: float, position: tuple[float, float, float] | None = None) -> bool:
         """Publish this port's value of ``step`` if ``step`` is in its send schedule.
 
         Call it for steps in increasing order (every step, or every scheduled
-        step); returns True if a message was sent.
+        step); returns True if a message was sent. ``position`` (x, y, z, NED m): the
+        node's position at ``step``, for an acoustic channel.
         """
         if self._sends is not None and not self._sends(step):
             return False
-        self._tx_put(self._sign_tx(TX.pack(step, value)))   # _publish, inlined: once per step
+        if position is None:
+            self._tx_put(self._sign_tx(TX.pack(step, value)))   # _publish, inlined: once per step
+        else:
+            self._tx_put(self._sign_tx(TXP.pack(step, value, *position)))
         self.published += 1
         return True
 

@@ -8,6 +8,8 @@ key chunks); payloads are little-endian ``struct`` formats, each followed by the
 key                                       payload  meaning
 ========================================  =======  ==============================================
 ``cpf/<run_id>/net/tx/<src>``             ``<qd``  (send_step, value): src's message of send_step
+                                          ``<qdddd`` (send_step, value, x, y, z): with a position
+                                                   (NED m), what an acoustic channel needs
 ``cpf/<run_id>/net/rx/<dst>/<src>``       ``<qqd`` (send_step, deliver_step, value): delivered
 ``cpf/<run_id>/net/clock``                ``<q``   watermark W: every delivery with
                                                    deliver_step <= W has been published
@@ -26,6 +28,7 @@ from typing import Any, Callable
 import zenoh
 
 TX = struct.Struct("<qd")
+TXP = struct.Struct("<qdddd")
 RX = struct.Struct("<qqd")
 CLOCK = struct.Struct("<q")
 
@@ -48,9 +51,18 @@ class NetworkProtocolError(RuntimeError):
     """A participant of the run broke the protocol (a step skipped or repeated)."""
 
 
+NAN = float("nan")
+
+
 @dataclass(frozen=True, slots=True)
 class MessageRecord:
-    """Fate of one message on one directed link."""
+    """Fate of one message on one directed link.
+
+    With an acoustic channel (network/acoustic/) also: ``cause`` ("" delivered, else "schedule",
+    "loss", "out-of-range", "noise", "collision", "half-duplex"), ``tx_time`` (s, the packet's
+    start at the transmitter), ``distance`` (m, transmitter at tx_time to receiver at the
+    arrival), ``delay`` (s, tx_time to the end of the arrival plus processing) and ``airtime``
+    (s); nan (and cause "") for the schedule models."""
 
     send_step: int
     src: str
@@ -58,6 +70,11 @@ class MessageRecord:
     value: float
     delivered: bool
     deliver_step: int | None
+    cause: str = ""
+    tx_time: float = NAN
+    distance: float = NAN
+    delay: float = NAN
+    airtime: float = NAN
 
 
 def chunk(name: str, what: str) -> str:

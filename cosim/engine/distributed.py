@@ -124,6 +124,11 @@ def split_system(system: System, placement: Mapping[str, Sequence[str]]) -> dict
                 raise ValueError(f"{p.instance} (sends {p.node}'s {p.variable}) and {sub.instance} (receives "
                                  f"{p.node}'s messages) must be on one node: {node_of[p.instance]} / "
                                  f"{node_of[sub.instance]}")
+    for p in system.publications:   # the position is read where the value is
+        away = [i for i, _ in p.position if node_of.get(i) != node_of[p.instance]]
+        if away:
+            raise ValueError(f"{p.node}'s position outputs ({', '.join(sorted(set(away)))}) must be on the node "
+                             f"of {p.instance}, {node_of[p.instance]}")
     specs = {s.name: s for s in system.instances}
     crossing = [c for c in system.connections if node_of[c.src] != node_of[c.dst]]
     variables: dict[tuple[str, bool], set[str]] = {}
@@ -163,7 +168,8 @@ def system_to_json(system: System, wire_names: Mapping[Path, str]) -> dict:
                            "aliases": dict(s.aliases)}
                           for s in system.instances],
             "connections": [[c.src, c.src_var, c.dst, c.dst_var, c.scale, c.offset] for c in system.connections],
-            "publications": [[p.node, p.instance, p.variable] for p in system.publications],
+            "publications": [[p.node, p.instance, p.variable] + ([[list(q) for q in p.position]] if p.position else [])
+                             for p in system.publications],
             "subscriptions": [[s.node, s.instance, [list(t) for t in s.slots]] for s in system.subscriptions],
             "record": [list(r) for r in system.record],
             "exports": [[g.instance, g.through, list(g.variables)] for g in system.exports],

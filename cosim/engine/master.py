@@ -82,7 +82,12 @@ def _picker(slots: Sequence[int]) -> Callable[[list[float]], list[float]]:
 
 
 class Network(Protocol):
-    def exchange(self, step: int, values: Mapping[str, float]) -> Mapping[str, Mapping[str, tuple[float, int]]]:
+    def exchange(self, step: int, values: Mapping[str, float],
+                 positions: Mapping[str, tuple[float, float, float]] | None = None,
+                 ) -> Mapping[str, Mapping[str, tuple[float, int]]]:
+        """Send each node's value (and position, NED m, when publications have one) of `step`;
+        return {dst: {src: (value, send_step)}} due at `step`. Called without `positions`
+        when no publication has one."""
         ...
 
 
@@ -137,6 +142,7 @@ class Master:
         needed: dict[str, list[str]] = {name: [] for name in inst}
         wanted = [(c.src, c.src_var) for c in sys_.connections if c.src in inst]   # others: imported
         wanted += [(p.instance, p.variable) for p in sys_.publications] + list(sys_.record)
+        wanted += [pair for p in sys_.publications for pair in p.position]   # one batched read too
         wanted += [(g.instance, v) for g in sys_.exports for v in g.variables]
         for name, var in wanted:
             if var not in needed[name]:
@@ -167,10 +173,13 @@ class Master:
             slots = sub.slots if sub else ()
             if not conns and not slots:
                 continue
-            setter = inst[name].real_setter([c.dst_var for c in conns] + [v for _, v, _ in slots])
+            ages = [s[3] for s in slots if len(s) == 4 and s[3] is not None]
+            setter = inst[name].real_setter([c.dst_var for c in conns] + [s[1] for s in slots] + ages)
             affine = [(c.scale, c.offset) for c in conns]
             self._set_names[name] = ([(c.dst_var, f"{c.src}.{c.src_var}") for c in conns]
-                                     + [(v, f"node {src} over the network") for src, v, _ in slots])
+                                     + [(s[1], f"node {s[0]} over the network") for s in slots]
+                                     + [(s[3], f"the age of node {s[0]}'s message") for s in slots
+                                        if len(s) == 4 and s[3] is not None])
             self._place([(c.src, c.src_var) for c in conns])   # imported ones get their slots here
             sources = [self._slot[(c.src, c.src_var)] for c in conns]
             self._inputs[name] = (_picker(sources), setter,
@@ -184,11 +193,15 @@ class Master:
         self._subs = []
         self._received: dict[str, list[float]] = {name: [] for name in inst}
         for sub in sys_.subscriptions:
-            self._subs.append((sub.node, [s for s, _, _ in sub.slots],
-                               inst[sub.instance].boolean_setter([b for _, _, b in sub.slots]), sub.instance,
-                               [0.0] * len(sub.slots), [False] * len(sub.slots)))
+            aged = [s[0] for s in sub.slots if len(s) == 4 and s[3] is not None]
+            nothing = [0.0] * (len(sub.slots) + len(aged))
+            self._subs.append((sub.node, [s[0] for s in sub.slots],
+                               inst[sub.instance].boolean_setter([s[2] for s in sub.slots]), sub.instance,
+                               nothing, [False] * len(sub.slots), aged))
         self._valid: dict[str, list[bool] | None] = {sub.instance: None for sub in sys_.subscriptions}
         self._pubs = [(p.node, self._slot[(p.instance, p.variable)]) for p in sys_.publications]
+        self._positions = [(p.node, *(self._slot[pair] for pair in p.position))
+                           for p in sys_.publications if p.position]
         self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
         self._do_steps = [(name, i.do_step) for name, i in inst.items()]
         self._wire_remote()
@@ -288,14 +301,20 @@ class Master:
         for group, keys in self._exports_start:
             self._export(k, group, keys)
         if self._pubs:
-            delivered = self.network.exchange(k, {node: vals[i] for node, i in self._pubs})
+            if self._positions:
+                delivered = self.network.exchange(k, {node: vals[i] for node, i in self._pubs},
+                                                  {node: (vals[x], vals[y], vals[z]) for node, x, y, z in self._positions})
+            else:
+                delivered = self.network.exchange(k, {node: vals[i] for node, i in self._pubs})
             self.last_exchanged = k
             if trace:
                 trace("exchange", "network", k)
-            for node, srcs, set_valid, name, nothing, none_valid in self._subs:
+            for node, srcs, set_valid, name, nothing, none_valid, aged in self._subs:
                 got = delivered.get(node)
                 if got:
                     self._received[name] = [got[s][0] if s in got else 0.0 for s in srcs]
+                    if aged:   # (k - send_step) h: the message's age at t_k
+                        self._received[name] += [(k - got[s][1]) * h if s in got else 0.0 for s in aged]
                     valid = [s in got for s in srcs]
                 else:   # nothing fresh (an outage): the lists of that case, made once
                     self._received[name], valid = nothing, none_valid

@@ -37,9 +37,9 @@ class _Ports:
     def __init__(self, ports: Mapping[str, Port], timeout: float):
         self.ports, self.timeout = dict(ports), timeout
 
-    def exchange(self, step, values):
+    def exchange(self, step, values, positions=None):
         for name, port in self.ports.items():
-            port.send(step, values[name])
+            port.send(step, values[name], None if positions is None else positions[name])
         return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
 
 
@@ -60,7 +60,8 @@ def _system(spec: dict, fmus: Mapping[str, Path]) -> System:
                            i.get("aliases", {}))
               for i in spec["instances"]),
         tuple(Connection(*c) for c in spec["connections"]),
-        tuple(Publication(*p) for p in spec["publications"]),
+        tuple(Publication(p[0], p[1], p[2], tuple(tuple(q) for q in p[3]) if len(p) > 3 else ())
+              for p in spec["publications"]),
         tuple(Subscription(s[0], s[1], tuple(tuple(t) for t in s[2])) for s in spec["subscriptions"]),
         tuple(tuple(r) for r in spec["record"]),
         exports=tuple(RemoteGroup(i, t, tuple(v)) for i, t, v in spec["exports"]),

@@ -45,18 +45,41 @@ class Connection:
 
 @dataclass(frozen=True)
 class Publication:
-    """An output sent over the network every step as node `node`'s message."""
+    """An output sent over the network every step as node `node`'s message; `position`: the
+    (instance, variable) pairs of the node's x, y, z (NED, m), sent with it for an acoustic
+    channel (empty: no position)."""
     node: str
     instance: str
     variable: str
+    position: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        position = tuple((str(i), str(v)) for i, v in self.position)
+        if len(position) not in (0, 3):
+            raise ValueError(f"publication of node {self.node!r}: position needs 3 (instance, variable) "
+                             f"pairs (x, y, z), got {len(position)}")
+        object.__setattr__(self, "position", position)
 
 
 @dataclass(frozen=True)
 class Subscription:
-    """Where node `node`'s received messages land: per source, a value and a valid input."""
+    """Where node `node`'s received messages land: per source, a value and a valid input, and
+    optionally an age input (4th element, or None): (k - send_step) h for a present message,
+    0.0 otherwise."""
     node: str
     instance: str
-    slots: tuple[tuple[str, str, str], ...]  # (source node, value variable, valid variable)
+    # (source node, value variable, valid variable[, age variable or None])
+    slots: tuple[tuple[str, ...], ...]
+
+    def __post_init__(self) -> None:
+        for slot in self.slots:
+            if len(slot) not in (3, 4):
+                raise ValueError(f"subscription of node {self.node!r}: a slot is (source, value, valid[, age]), "
+                                 f"got {slot!r}")
+
+    def age_variable(self, i: int) -> str | None:
+        slot = self.slots[i]
+        return slot[3] if len(slot) == 4 else None
 
 
 @dataclass(frozen=True)
