@@ -32,6 +32,12 @@ future delivery can be due before ``min_s C_s + 1 + min_delay``:
 of the receivers and nobody waits; with zero delay every step costs one
 loopback round trip.
 
+Acoustic channel (``plan.channel``, network/acoustic/): every port sends its value and position
+every step (TXP payloads); the MAC, not the ports, decides when a node transmits, and
+network/acoustic/engine.py decides each packet once every node's reports up to the step before
+its delivery are in. A delivery is at least one step after its send step, so the watermark is
+``min_s L_s + 1`` and the argument above holds unchanged.
+
 Records: ``on_record`` gets one :class:`MessageRecord` per message and link in a
 canonical order, by (send step, sender in plan order, receiver), whatever order
 the senders' samples arrived in, so a run's log does not depend on timing.
@@ -48,12 +54,14 @@ from collections.abc import Callable, Iterable, Sequence
 
 import zenoh
 
+from network.acoustic.engine import ChannelEngine
 from network.auth import Intrusions, RunKey
 from network.schedule import NetworkPlan, SendSchedule
 from network.wire import (
     CLOCK,
     RX,
     TX,
+    TXP,
     Entities,
     MessageRecord,
     NetworkProtocolError,
@@ -113,7 +121,9 @@ class Emulator:
         # Every message of the sender up to this step has been processed.
         self._complete = {s: self._send[s].next_send(0) - 1 for s in self._senders}
         self._watermark = min(self._complete.values()) + self._min_delay
-        self._held: list[tuple[int, int, MessageRecord]] = []  # (send_step, sender index, record)
+        self._held: list[tuple[int, object, MessageRecord]] = []  # (send_step, order within it, record)
+        self._engine = ChannelEngine(plan, self._senders) if plan.channel is not None else None
+        self._rx_put: dict[tuple[str, str], tuple[Callable[..., None], Callable[[bytes], bytes]]] = {}
         self._published: int | None = None
         self._hellos: set[str] = set()
         self._entities = Entities()
@@ -133,6 +143,9 @@ class Emulator:
             for link in plan.out_links(src):
                 rx = key_rx(run_id, link.dst, src)
                 pub = self._entities.add(publisher(session, rx))
+                if plan.channel is not None:   # the channel decides, no link decider
+                    self._rx_put[(src, link.dst)] = (pub.put, key.signer(rx))
+                    continue
                 outs.append((link.dst, plan.decider(src, link.dst), pub.put, key.signer(rx)))
             tx = key_tx(run_id, src)
             send = self._send[src]
@@ -181,6 +194,9 @@ class Emulator:
             polls += 1
 
     def _drain(self) -> None:
+        if self._engine is not None:
+            self._drain_channel()
+            return
         recv = self._tx_sub.try_recv
         routes = self._routes
         last = self._last
@@ -229,6 +245,52 @@ class Emulator:
             self._clock.put(self._sign_clock(CLOCK.pack(self._watermark)))
             self._published = self._watermark
 
+    def _drain_channel(self) -> None:
+        """The acoustic channel's drain: every sender reports every step (value and position)."""
+        recv, engine = self._tx_sub.try_recv, self._engine
+        routes, last, complete = self._routes, self._last, self._complete
+        got = False
+        while (sample := recv()) is not None:
+            key = str(sample.key_expr)
+            route = routes.get(key)
+            if route is None:
+                self.intrusions.drop(key, "no sender of the run publishes there")
+                continue
+            src, open_ = route[0], route[5]
+            payload = open_(sample.payload.to_bytes())
+            if payload is None or len(payload) not in (TX.size, TXP.size):
+                self.intrusions.drop(key, "missing or wrong tag")
+                continue
+            if len(payload) != TXP.size:
+                raise NetworkProtocolError(f"emulator: sender {src!r} sent no position; the acoustic channel "
+                                           "needs every node's position every step")
+            send_step, value, x, y, z = TXP.unpack(payload)
+            if send_step <= last[src]:
+                self.intrusions.drop(key, f"step {send_step} again after step {last[src]} (a replay)")
+                continue
+            if send_step != last[src] + 1:
+                raise NetworkProtocolError(f"emulator: sender {src!r} sent step {send_step} after step "
+                                           f"{last[src]} (with an acoustic channel: every step, once, in order)")
+            last[src] = complete[src] = send_step
+            engine.report(src, send_step, value, (x, y, z))
+            got = True
+        if got:
+            done = min(complete.values())
+            self._publish_decided(engine.advance(done))
+            self._watermark = done + 1
+            self._release(engine.settled)
+        if self._published is None or self._watermark > self._published:
+            self._clock.put(self._sign_clock(CLOCK.pack(self._watermark)))
+            self._published = self._watermark
+
+    def _publish_decided(self, decided, publish: bool = True) -> None:
+        held, pack, rx_put = self._held, RX.pack, self._rx_put
+        for order, record in decided:
+            if publish and record.delivered:
+                put, sign = rx_put[(record.src, record.dst)]
+                put(sign(pack(record.send_step, record.deliver_step, record.value)))
+            held.append((order[0], order[1:], record))
+
     def _release(self, done: int | None) -> None:
         """Hand the held records of send steps <= ``done`` (all if None) to on_record, in order."""
         held = self._held
@@ -269,6 +331,8 @@ class Emulator:
     def close(self) -> None:
         """Hand over held records, undeclare everything (idempotent; the session stays open)."""
         try:
+            if self._engine is not None:   # packets still in the water at the end
+                self._publish_decided(self._engine.flush(), publish=False)   # due after the run
             self._release(None)
         finally:
             self._entities.close()

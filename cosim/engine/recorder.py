@@ -24,6 +24,8 @@ import numpy as np
 from .csvformat import format_rows
 
 NETWORK_HEADER = "send_time,src,dst,value,status,delivery_time\n"
+# With an acoustic channel (network/acoustic/): why a message was lost, and its physics.
+CHANNEL_HEADER = "send_time,src,dst,value,status,delivery_time,cause,tx_time,distance,delay,airtime\n"
 FORMATS = ("csv", "parquet")
 BLOCK_VALUES = 1 << 17   # values per block (1 MiB): the unit of formatting and of a Parquet row group
 
@@ -218,14 +220,20 @@ def _decimated(rows: np.ndarray, first: int, every: int) -> np.ndarray:
 
 
 class NetworkLog:
-    """network.csv; counts messages for the summary."""
+    """network.csv; counts messages for the summary.
 
-    def __init__(self, path: Path, step: float, flush_seconds: float = 0.5):
-        self._writer = _FlushingWriter(path, NETWORK_HEADER, flush_seconds)
+    `channel`: the run has an acoustic channel: five more columns, cause, tx_time, distance,
+    delay, airtime (s, s, m, s, s; empty when nan), after the schedule models' six, which keep
+    their meaning. Counts per cause in `causes` then."""
+
+    def __init__(self, path: Path, step: float, flush_seconds: float = 0.5, *, channel: bool = False):
+        self._writer = _FlushingWriter(path, CHANNEL_HEADER if channel else NETWORK_HEADER, flush_seconds)
         self._step = step
+        self._channel = channel
         self.sent = 0
         self.delivered = 0
         self.dropped = 0
+        self.causes: dict[str, int] = {}
 
     def __call__(self, record) -> None:  # network.emulator.MessageRecord
         h = self._step
@@ -236,7 +244,13 @@ class NetworkLog:
         else:
             self.dropped += 1
             status, when = "dropped", ""
-        self._writer.write(f"{record.send_step * h!r},{record.src},{record.dst},{record.value!r},{status},{when}\n")
+        line = f"{record.send_step * h!r},{record.src},{record.dst},{record.value!r},{status},{when}"
+        if self._channel:
+            self.causes[record.cause] = self.causes.get(record.cause, 0) + 1
+            extra = ",".join("" if x != x else repr(x) for x in
+                             (record.tx_time, record.distance, record.delay, record.airtime))
+            line = f"{line},{record.cause},{extra}"
+        self._writer.write(line + "\n")
 
     def close(self) -> None:
         self._writer.close()
