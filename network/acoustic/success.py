@@ -58,14 +58,15 @@ class PhysicalSuccess:
 
     spreading: the k of TL (1.5, "practical spreading", Stojanovic 2007); shipping in [0, 1] and
     wind (m/s): the ambient-noise parameters of Coates 1990 (Stojanovic 2007 eq. 7).
-    detection_snr_db: below this SNR (dB) the receiver does not detect the packet at all ("out-
-    of-range"), and the packet does not interfere with others (0 dB: below the noise).
+    detection_ebn0_db: below this Eb/N0 (dB) the receiver does not detect the packet at all
+    ("out-of-range"), and the packet does not interfere with others (0 dB: there the bit error
+    rate is 0.3 for FSK, 0.08 for PSK, and a packet of a few hundred bits is lost anyway).
     """
 
     spreading: float = 1.5
     shipping: float = 0.5
     wind: float = 0.0
-    detection_snr_db: float = 0.0
+    detection_ebn0_db: float = 0.0
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.spreading <= 2.0:
@@ -84,15 +85,18 @@ class PhysicalSuccess:
     def snr_db(self, distance: float, modem: Modem) -> float:
         return self.level_db(distance, modem) - self.noise_db(modem)
 
+    def ebn0_db(self, distance: float, modem: Modem) -> float:
+        """Eb/N0 = SNR + 10 log10(B / R): the band's noise spread over the bit rate."""
+        return self.snr_db(distance, modem) + 10.0 * math.log10(modem.bandwidth * 1000.0 / modem.bit_rate)
+
     def decodable(self, distance: float, modem: Modem) -> bool:
-        return self.snr_db(distance, modem) >= self.detection_snr_db
+        return self.ebn0_db(distance, modem) >= self.detection_ebn0_db
 
     def interferes(self, distance: float, modem: Modem) -> bool:
         return self.decodable(distance, modem)
 
     def per(self, distance: float, modem: Modem) -> float:
-        ebn0 = self.snr_db(distance, modem) + 10.0 * math.log10(modem.bandwidth * 1000.0 / modem.bit_rate)
-        return packet_error_rate(bit_error_rate(ebn0, modem.modulation), modem.bits)
+        return packet_error_rate(bit_error_rate(self.ebn0_db(distance, modem), modem.modulation), modem.bits)
 
     def p_decode(self, distance: float, modem: Modem) -> float:
         return 1.0 - self.per(distance, modem)
