@@ -33,6 +33,9 @@ Not a test: it prints figures (and writes them as JSON with --json PATH).
    One warm-up run (1 s simulated) first, so FMU loading / numba cache loading is not timed;
    the four runs are interleaved --repeat (3) times and the best wall times compared.
 
+3. The emulator with an acoustic channel (TDMA, ALOHA, the physical model) against the schedule
+   models in the same run: benchmarks/channel_cost.py (--channel-nodes, --skip-channel).
+
 Run:  .venv/bin/python benchmarks/network.py [--repeat 3] [--steps 1000] [--stop-time 100]
                                               [--build-dir DIR] [--json PATH]
 """
@@ -473,6 +476,8 @@ def main() -> None:
     ap.add_argument("--no-stub", action="store_true", help="skip part 2's stubbed-exchange run")
     ap.add_argument("--skip-emulator", action="store_true")
     ap.add_argument("--skip-cosim", action="store_true")
+    ap.add_argument("--skip-channel", action="store_true")
+    ap.add_argument("--channel-nodes", type=int, default=8, help="vehicles of part 3 (every directed link)")
     ap.add_argument("--build-dir", type=Path, default=Path(os.environ.get("CPF_BUILD_DIR", str(ROOT / "build"))))
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON here")
     args = ap.parse_args()
@@ -491,6 +496,10 @@ def main() -> None:
             log("== 1. emulator cost")
             (tmp / "emu").mkdir()
             figures["emulator"] = emulator_cost(args, tmp / "emu")
+        if not args.skip_channel:
+            from channel_cost import channel_cost  # benchmarks/channel_cost.py
+            log("== 3. emulator cost with an acoustic channel, against the schedule models")
+            figures["channel"] = channel_cost(args.channel_nodes, args.warmup_steps, args.steps, args.repeat, log)
         if not args.skip_cosim:
             log("== 2. network share of a co-simulation")
             (tmp / "cosim").mkdir()
@@ -561,6 +570,17 @@ def main() -> None:
                          f"{100 * TARGET_SHARE:.0f} %: {'met' if est['target_met_against_stub'] else 'NOT met'})"))
             rows.append(("   same, a Zenoh session per port",
                          f"{100 * est['per_port_minus_noexchange_over_noexchange']:+.1f} %"))
+    if "channel" in figures:
+        ch = figures["channel"]
+        rows.append((f"3. {ch['nodes']} vehicles, {ch['directed_links']} directed links, {ch['steps']} steps, "
+                     f"best of {ch['repeat']}", ""))
+        for kind, b in ch["best"].items():
+            ratio = ch["ratio_per_step_to_schedule"].get(kind)
+            rows.append((f"   {kind}: per step / per report / per record",
+                         f"{b['us_per_step']:.1f} / {b['us_per_report']:.2f} / {b['us_per_record']:.2f} us"
+                         + (f"  (x{ratio:.2f} of schedule per step)" if ratio else "")))
+        rows.append(("   target: channel <= 2x schedule per step",
+                     "met" if ch["target_met"] else "NOT met"))
     width = max(len(a) for a, b in rows if b)
     for a, b in rows:
         log(f"{a:<{width}}  {b}" if b else a)
