@@ -222,20 +222,30 @@ def _decimated(rows: np.ndarray, first: int, every: int) -> np.ndarray:
 class NetworkLog:
     """network.csv; counts messages for the summary.
 
-    `channel`: the run has an acoustic channel: five more columns, cause, tx_time, distance,
-    delay, airtime (s, s, m, s, s; empty when nan), after the schedule models' six, which keep
-    their meaning. Counts per cause in `causes` then."""
+    With an acoustic channel: five more columns, cause, tx_time, distance, delay, airtime (s, s,
+    m, s, s; empty when nan), after the schedule models' six, which keep their meaning, and the
+    counts per cause in `causes`. `channel`: True / False, or None (default): from the first
+    record (a channel's records carry their tx_time), the header written then (or at close)."""
 
-    def __init__(self, path: Path, step: float, flush_seconds: float = 0.5, *, channel: bool = False):
-        self._writer = _FlushingWriter(path, CHANNEL_HEADER if channel else NETWORK_HEADER, flush_seconds)
+    def __init__(self, path: Path, step: float, flush_seconds: float = 0.5, *, channel: bool | None = None):
+        self._path, self._flush_seconds = Path(path), flush_seconds
+        self._writer: _FlushingWriter | None = None
         self._step = step
         self._channel = channel
         self.sent = 0
         self.delivered = 0
         self.dropped = 0
         self.causes: dict[str, int] = {}
+        if channel is not None:
+            self._open(channel)
+
+    def _open(self, channel: bool) -> _FlushingWriter:
+        self._channel = channel
+        self._writer = _FlushingWriter(self._path, CHANNEL_HEADER if channel else NETWORK_HEADER, self._flush_seconds)
+        return self._writer
 
     def __call__(self, record) -> None:  # network.emulator.MessageRecord
+        writer = self._writer or self._open(record.tx_time == record.tx_time)   # not nan: a channel's
         h = self._step
         self.sent += 1
         if record.delivered:
@@ -250,7 +260,8 @@ class NetworkLog:
             extra = ",".join("" if x != x else repr(x) for x in
                              (record.tx_time, record.distance, record.delay, record.airtime))
             line = f"{line},{record.cause},{extra}"
-        self._writer.write(line + "\n")
+        writer.write(line + "\n")
 
     def close(self) -> None:
-        self._writer.close()
+        writer = self._writer or self._open(bool(self._channel))
+        writer.close()
