@@ -313,8 +313,8 @@ class NetworkPlan:
 
     @property
     def max_delay_steps(self) -> int:
-        """Largest base delay plus jitter over all links (0 without links; None-free: with a
-        channel the links' own figures, the channel's delays are not bounded in steps here)."""
+        """Largest base delay plus jitter over all links (0 without links). With a channel these
+        are the links' own figures, not the channel's (which depend on the geometry)."""
         return max((l.max_delay_steps for l in self.links.values()), default=0)
 
     def send_schedule(self, node: str) -> SendSchedule:
