@@ -10,7 +10,9 @@ Each variant: --warmup-steps, then --steps exchanges timed, the variants interle
 times, best wall time kept. Figures: us per exchange step, us per node report (one node's value
 of one step into the emulator: what every variant handles every step), us per record (a record
 per directed link and decided packet: far fewer with a channel, which transmits when the MAC
-says), and the ratio of each channel variant to "schedule" per step (target <= 2).
+says), and the ratio of each channel variant to "schedule" per step (target <= 2). Then the
+decisions alone, without Zenoh (plan.decide per link and step; the channel engine fed every
+report): us per step and per record.
 """
 from __future__ import annotations
 
@@ -85,6 +87,31 @@ def one_run(kind: str, plan: NetworkPlan, warmup: int, steps: int, tmp: Path) ->
             {"": netlog.delivered, "dropped": netlog.dropped}}
 
 
+def pure_cost(plan: NetworkPlan, steps: int) -> dict:
+    """The decisions alone, no Zenoh: plan.decide per link and step (schedule), or the channel
+    engine fed every node's report every step; us per step and per record."""
+    from network.acoustic.engine import ChannelEngine
+    names, records = plan.nodes, 0
+    gc.collect()
+    gc.disable()
+    t0 = time.perf_counter()
+    if plan.channel is None:
+        deciders = [plan.decider(*k) for k in plan.links]
+        for k in range(steps):
+            for decide in deciders:
+                decide(k)
+        records = steps * len(deciders)
+    else:
+        engine = ChannelEngine(plan, names)
+        for k in range(steps):
+            for i, x in enumerate(names):
+                engine.report(x, k, k * 1e-3 + i, position(i, k))
+            records += len(engine.advance(k))
+    wall = time.perf_counter() - t0
+    gc.enable()
+    return {"us_per_step": wall / steps * 1e6, "us_per_record": wall / max(1, records) * 1e6, "records": records}
+
+
 def channel_cost(nodes: int, warmup: int, steps: int, repeat: int, log) -> dict:
     variants = plans(nodes)
     runs: dict[str, list[dict]] = {k: [] for k in variants}
@@ -96,6 +123,10 @@ def channel_cost(nodes: int, warmup: int, steps: int, repeat: int, log) -> dict:
                 log(f"  run {r + 1} {kind:9s} {res['us_per_step']:7.1f} us/step, {res['us_per_report']:6.2f} us/report, "
                     f"{res['records']} records ({res['us_per_record']:.1f} us/record)")
     best = {k: min(v, key=lambda x: x["wall_s"]) for k, v in runs.items()}
+    for kind, plan in variants.items():
+        best[kind]["pure"] = min((pure_cost(plan, steps) for _ in range(repeat)), key=lambda x: x["us_per_step"])
+        p = best[kind]["pure"]
+        log(f"  pure decisions {kind:9s} {p['us_per_step']:7.2f} us/step, {p['us_per_record']:6.2f} us/record")
     base = best["schedule"]["us_per_step"]
     ratios = {k: best[k]["us_per_step"] / base for k in best if k != "schedule"}
     return {"nodes": nodes, "directed_links": nodes * (nodes - 1), "steps": steps, "repeat": repeat,

@@ -579,6 +579,8 @@ def main() -> None:
             rows.append((f"   {kind}: per step / per report / per record",
                          f"{b['us_per_step']:.1f} / {b['us_per_report']:.2f} / {b['us_per_record']:.2f} us"
                          + (f"  (x{ratio:.2f} of schedule per step)" if ratio else "")))
+            rows.append((f"   {kind}: decisions alone, per step / per record",
+                         f"{b['pure']['us_per_step']:.2f} / {b['pure']['us_per_record']:.3f} us"))
         rows.append(("   target: channel <= 2x schedule per step",
                      "met" if ch["target_met"] else "NOT met"))
     width = max(len(a) for a, b in rows if b)

@@ -109,7 +109,7 @@ class ChannelEngine:
     # -- input ----------------------------------------------------------------------------
     def report(self, node: str, step: int, value: float, position: Vec) -> None:
         """``node``'s value and position at ``step`` (each step once, in order)."""
-        if not all(math.isfinite(x) for x in position):
+        if not math.isfinite(position[0] + position[1] + position[2]):
             raise ValueError(f"node {node!r}: position {position!r} at step {step} is not finite")
         self._reports[node][step] = (value, position)
 
@@ -137,11 +137,16 @@ class ChannelEngine:
         decide every reception due by ``done + 1``, in canonical order."""
         if done <= self._decided_to:
             return []
-        for node in self.nodes:
-            self._transmit(node, done)
-        due = [rx for rx in self._pending if rx.deliver <= done + 1]
-        decided = self._decide(due)
-        self._pending = [rx for rx in self._pending if rx.deliver > done + 1]
+        limit = (done + 1) * self.h   # every start in a step <= done is before it (_transmit checks)
+        for node, t in self._next.items():
+            if t is not None and t < limit:
+                self._transmit(node, done)
+        decided = []
+        if self._pending:
+            due = [rx for rx in self._pending if rx.deliver <= done + 1]
+            if due:
+                decided = self._decide(due)
+                self._pending = [rx for rx in self._pending if rx.deliver > done + 1]
         self._prune(done)
         self._decided_to = done
         return decided
@@ -244,8 +249,11 @@ class ChannelEngine:
                 first[rx.dst] = rx.start
         for node in self.nodes:
             keep = first[node]
-            self._heard[node] = [rx for rx in self._heard[node] if rx.end > keep]
-            self._own[node] = [tx for tx in self._own[node] if tx.end > keep]
+            heard, own = self._heard[node], self._own[node]
+            if heard and heard[0].end <= keep:
+                self._heard[node] = [rx for rx in heard if rx.end > keep]
+            if own and own[0].end <= keep:
+                self._own[node] = [tx for tx in own if tx.end > keep]
             reports = self._reports[node]
-            for s in [s for s in reports if s < done]:
-                del reports[s]
+            for s in range(self._decided_to - 1, done):   # keep step done: the velocity of done + 1
+                reports.pop(s, None)
