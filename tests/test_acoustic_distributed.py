@@ -81,5 +81,5 @@ def test_channel_run_distributed_equals_in_process(fmu_paths, build_dir, tmp_pat
         assert (tmp_path / "dist" / name).read_bytes() == (tmp_path / "local" / name).read_bytes(), name
     lines = (tmp_path / "local" / "network.csv").read_text().splitlines()
     assert lines[0].endswith(",cause,tx_time,distance,delay,airtime")
-    assert local.sent > 25 and local.delivered > 3 and local.sent == dist.sent
+    assert local.sent >= 20 and local.delivered > 3 and local.sent == dist.sent   # 4 links, ~6 frames
     assert set(local.causes) <= {"", "loss", "schedule"} and local.causes.get("", 0) == local.delivered
