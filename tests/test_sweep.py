@@ -139,8 +139,10 @@ def test_an_interrupted_sweep_reruns_only_the_missing_cases(tmp_path, cpf, build
 scenario = "{PAPER}"
 set = {{ "run.stop_time" = 200.0, "run.transient" = 10.0 }}
 [grid]
-"network.delay" = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+"network.delay" = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]
 """)
+    # Ten cases: under load the client may write several finished cases at once; with eight still
+    # to run after the second, the interrupt lands before the sweep ends.
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cosim.cli", "--build-dir", str(build_dir), "sweep", str(sweep), "--out", str(out),
            "--workers", "1", "--no-progress"]
@@ -162,14 +164,14 @@ set = {{ "run.stop_time" = 200.0, "run.transient" = 10.0 }}
     if how == signal.SIGINT:
         assert proc.returncode == 130, stderr
     before = {p.parent.name: p.stat().st_mtime_ns for p in _done(out)}
-    assert 2 <= len(before) < 6
+    assert 2 <= len(before) < 10
     rerun = cpf("sweep", str(sweep), "--out", str(out), "--workers", "1", "--no-progress", timeout=900)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"{len(before)} of 6 case(s) already completed" in rerun.stderr
-    assert f"{6 - len(before)} case(s) completed, 0 not completed, {len(before)} already done" in rerun.stdout
+    assert f"{len(before)} of 10 case(s) already completed" in rerun.stderr
+    assert f"{10 - len(before)} case(s) completed, 0 not completed, {len(before)} already done" in rerun.stdout
     after = {p.parent.name: p.stat().st_mtime_ns for p in _done(out)}
-    assert len(after) == 6 and all(after[c] == t for c, t in before.items())   # the done ones untouched
-    assert len(_read_runs(out / "runs.csv")) == 6
+    assert len(after) == 10 and all(after[c] == t for c, t in before.items())   # the done ones untouched
+    assert len(_read_runs(out / "runs.csv")) == 10
 
 
 def _start(cmd: list[str], env: dict) -> subprocess.Popen:
