@@ -1,7 +1,8 @@
 """Decentralised coordination law of one vehicle as an FMI 2.0 co-simulation FMU.
 
-Inputs: own gamma and, per neighbour slot j, the received gamma_j and a valid flag
-(set by the master from the network: valid means a fresh message is present).
+Inputs: own gamma and, per neighbour slot j, the received gamma_j, a valid flag (set by the
+master from the network: valid means a fresh message is present) and the message's age (s since
+it was sent; 0 when absent). Parameter age_compensation (default false): use gamma_j + v_L* age_j.
 Output: v_r.  v_r has direct feed-through: it is computed when read, from the inputs
 set at this communication point, so a Gauss-Seidel master gets v_r(t_k) from gamma(t_k).
 """
@@ -13,7 +14,8 @@ try:
     import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
 except ImportError:  # in the source tree
     from fmus import physics
-from cpf_fmu_support import FastRealGetters, guarded, integer_parameter, real_output, real_parameter
+from cpf_fmu_support import (FastRealGetters, boolean_parameter, guarded, integer_parameter, real_output,
+                             real_parameter)
 
 coordination = physics.coordination
 MAX_NEIGHBOURS = 16  # slots; unused slots stay invalid
@@ -30,12 +32,15 @@ class CpfCoordination(FastRealGetters, Fmi2Slave):
         real_parameter(self, "k", 0.1, "coordination gain k [1/s]")
         real_parameter(self, "v_L", 0.5, "nominal formation speed v_L [1/s]")
         real_parameter(self, "tau", 0.0, "delay the law assumes, for v_L* = v_L/(1 + k tau) [s]")
+        boolean_parameter(self, "age_compensation", False,
+                          "use gamma_j + v_L* age_j for each present message (false: the paper's law)")
         self.gamma = 0.0
         self.register_variable(Real("gamma", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous,
                                     description="own coordination state gamma_i [1]"))
         self.nbr_gamma = [0.0] * MAX_NEIGHBOURS
         self.nbr_valid = [False] * MAX_NEIGHBOURS
+        self.nbr_age = [0.0] * MAX_NEIGHBOURS
         for j in range(MAX_NEIGHBOURS):
             self.register_variable(Real(
                 f"nbr{j + 1}_gamma", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
@@ -47,6 +52,11 @@ class CpfCoordination(FastRealGetters, Fmi2Slave):
                 description=f"a fresh message from neighbour slot {j + 1} is present", start=False,
                 getter=lambda j=j: self.nbr_valid[j],
                 setter=lambda value, j=j: self.nbr_valid.__setitem__(j, bool(value))))
+            self.register_variable(Real(
+                f"nbr{j + 1}_age", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=f"age of the message in slot {j + 1}: time since it was sent [s]", start=0.0,
+                getter=lambda j=j: self.nbr_age[j],
+                setter=lambda value, j=j: self.nbr_age.__setitem__(j, value)))
         real_output(self, "v_r", "reference speed v_r [1/s]", getter=self._v_r)
         self.register_variable(Integer("n_present", causality=Fmi2Causality.output,
                                        variability=Fmi2Variability.discrete, initial=Fmi2Initial.exact,
@@ -55,7 +65,8 @@ class CpfCoordination(FastRealGetters, Fmi2Slave):
 
     def _v_r(self) -> float:
         return coordination.reference_speed(self.law, self.gamma, self.nbr_gamma, self.nbr_valid,
-                                            self.k, self.v_L, self.tau)
+                                            self.k, self.v_L, self.tau,
+                                            self.nbr_age if self.age_compensation else None)
 
     @guarded
     def exit_initialization_mode(self):

@@ -276,13 +276,16 @@ def test_auv_model_description(fmu_paths):
 def test_coordination_model_description(fmu_paths):
     md, var, by = _description(fmu_paths["CpfCoordination"])
     slots = range(1, 17)
-    assert by("input") == ({"gamma"} | {f"nbr{j}_gamma" for j in slots} | {f"nbr{j}_valid" for j in slots})
+    assert by("input") == ({"gamma"} | {f"nbr{j}_gamma" for j in slots} | {f"nbr{j}_valid" for j in slots}
+                           | {f"nbr{j}_age" for j in slots})
     assert var["gamma"].type == "Real"
     for j in slots:
         assert var[f"nbr{j}_gamma"].type == "Real", j
         assert var[f"nbr{j}_valid"].type == "Boolean", j
         assert var[f"nbr{j}_valid"].start in (False, "false"), j  # unused slots are invalid
-    assert by("parameter") == {"law", "k", "v_L", "tau"}
+        assert var[f"nbr{j}_age"].type == "Real" and float(var[f"nbr{j}_age"].start) == 0.0, j
+    assert by("parameter") == {"law", "k", "v_L", "tau", "age_compensation"}
+    assert var["age_compensation"].type == "Boolean" and var["age_compensation"].start in (False, "false")
     assert var["law"].type == "Integer" and int(var["law"].start) == 69
     assert {var[n].type for n in ("k", "v_L", "tau")} == {"Real"}
     assert "v_r" in by("output") and var["v_r"].type == "Real"

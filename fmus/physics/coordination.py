@@ -7,6 +7,12 @@ Laws (paper numbering), with N_i the neighbours whose message is present now:
 Erratum: (6.9) is printed as v_L + k/|N_i| sum_j gamma_j(t) - gamma_j(t - tau); the form
 consistent with the proof of Lemma 6.2 (and used here) is the one above.
 The received gamma_j already carries its delay: the network delivers gamma_j(t - tau).
+
+Age compensation (an option, off by default; not in the paper): a message that is age_j s old
+when used stands for gamma_j(t - age_j); the law then uses gamma_j + v_L* age_j, the value it
+would have now if the neighbour had been moving at the consensus speed v_L* = v_L / (1 + k tau)
+(the law's own figure; v_L for tau = 0) since it was sent: a common practical predictor.
+With it off every law is exactly the paper's.
 """
 from __future__ import annotations
 
@@ -16,7 +22,10 @@ from .laws import LAWS, delayed_speed  # noqa: F401  (LAWS: read by the coordina
 
 
 def reference_speed(law: int, gamma_i: float, gammas: Sequence[float], valid: Sequence[bool],
-                    k: float, v_L: float, tau: float) -> float:
+                    k: float, v_L: float, tau: float, ages: Sequence[float] | None = None) -> float:
+    """v_r of one vehicle; ``ages`` (s, per slot; None: no compensation) adds v_L* age_j to gamma_j."""
+    if ages is not None:
+        gammas = compensated(gammas, ages, delayed_speed(v_L, k, tau))
     total, count = 0.0, 0
     for g, ok in zip(gammas, valid):
         if ok:
@@ -29,3 +38,8 @@ def reference_speed(law: int, gamma_i: float, gammas: Sequence[float], valid: Se
             return v_L + k * total / count
         return delayed_speed(v_L, k, tau) if law == 69 else v_L
     raise ValueError(f"law: expected one of {sorted(LAWS.values())} (eqs 5.1, 6.1, 6.9), got {law}")
+
+
+def compensated(gammas: Sequence[float], ages: Sequence[float], speed: float) -> list[float]:
+    """gamma_j + speed * age_j for every slot (the age of an absent message is 0)."""
+    return [g + speed * a for g, a in zip(gammas, ages)]
