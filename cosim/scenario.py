@@ -54,6 +54,7 @@ class Scenario:
     vehicles: Mapping[str, dict[str, Any]]   # name -> AUV (or path follower) start values
     raw: Mapping[str, Any]
     split: Mapping[str, "SplitVehicle"] = field(default_factory=dict)  # vehicles with their own dynamics FMU
+    age_compensation: bool = False   # [coordination] age_compensation
 
 
 @dataclass(frozen=True)
@@ -153,7 +154,7 @@ def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: 
     vehicles, split = _vehicles(cfg, catalog, source, parts.step)
     return Scenario(source, parts.name, run.stop_time, parts.step, run.transient, tuple(record),
                     coord.law, parts.k, coord.v_L, parts.tau, raw.get("network", {"topology": []}), parts.plan,
-                    vehicles, raw, split)
+                    vehicles, raw, split, coord.age_compensation)
 
 
 def _positive(value: float, path: str) -> float:
@@ -275,17 +276,43 @@ def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path,
         else:
             instances.append(InstanceSpec(name, auv_fmu, {"v_r": scn.v_L, **start}))
             record += [(name, var) for var in scn.record]
-        instances.append(InstanceSpec(coord, coordination_fmu,
-                                      {"law": LAWS[scn.law], "k": scn.k, "v_L": scn.v_L, "tau": scn.tau},
-                                      feedthrough=True))
+        instances.append(InstanceSpec(coord, coordination_fmu, _coordination_start(scn), feedthrough=True))
         connections.append(Connection(name, "gamma", coord, "gamma"))
         connections.append(Connection(coord, "v_r", name, "v_r"))
-        pubs.append(Publication(name, name, "gamma"))
-        sources = scn.plan.in_sources(name)
-        subs.append(Subscription(name, coord, tuple(
-            (src, f"nbr{j + 1}_gamma", f"nbr{j + 1}_valid") for j, src in enumerate(sources))))
+        pubs.append(_publication(scn, name))
+        subs.append(_subscription(scn, name, coord))
         record.append((coord, "v_r"))
     return System(tuple(instances), tuple(connections), tuple(pubs), tuple(subs), tuple(record))
+
+
+def _coordination_start(scn: Scenario) -> dict[str, object]:
+    start: dict[str, object] = {"law": LAWS[scn.law], "k": scn.k, "v_L": scn.v_L, "tau": scn.tau}
+    if scn.age_compensation:   # (absent when off: the paper's instances exactly as before)
+        start["age_compensation"] = True
+    return start
+
+
+def _has_channel(scn: Scenario) -> bool:
+    return getattr(scn.plan, "channel", None) is not None
+
+
+def _publication(scn: Scenario, name: str) -> Publication:
+    """The vehicle's gamma; with an acoustic channel also its position (NED m): the composite
+    AUV's x, y, z outputs, or a split vehicle's contract inputs x, y, z of its path follower,
+    which the master sets from the vehicle FMU's outputs through the mapping (frames, units)."""
+    if not _has_channel(scn):
+        return Publication(name, name, "gamma")
+    return Publication(name, name, "gamma", position=((name, "x"), (name, "y"), (name, "z")))
+
+
+def _subscription(scn: Scenario, name: str, coord: str) -> Subscription:
+    """One slot per in-neighbour; with an acoustic channel or age compensation also the message's age."""
+    sources = scn.plan.in_sources(name)
+    if not (_has_channel(scn) or scn.age_compensation):
+        return Subscription(name, coord, tuple(
+            (src, f"nbr{j + 1}_gamma", f"nbr{j + 1}_valid") for j, src in enumerate(sources)))
+    return Subscription(name, coord, tuple(
+        (src, f"nbr{j + 1}_gamma", f"nbr{j + 1}_valid", f"nbr{j + 1}_age") for j, src in enumerate(sources)))
 
 
 SPLIT_RECORD = ("gamma", "gamma_dot", "eta", "x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r",

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import BaseModel, Field
 
-from .types import Bool, Finite, Integer, Table, Text, by_key, either, or_none, shaped_list, shaped_table
+from .errors import TAG
+from .types import Bool, Finite, Integer, Table, Text, _tagged, by_key, either, or_none, shaped_list, shaped_table
 
 NodePair = shaped_list(Text, "a pair of node names", 2)
 Edges = shaped_list(NodePair, "a list of node pairs")
@@ -76,6 +77,71 @@ class LinkOverride(LinkParts):
     to: Text | None = None
 
 
+class ModemTable(Table):
+    """A modem of one's own: the fields of network.acoustic.Modem, or a preset with some changed."""
+    preset: Text | None = Field(None, description="start from this preset's figures")
+    name: Text | None = Field(None, description="a label (default: the preset's name, or 'custom')")
+    bit_rate: Finite | None = Field(None, description="bit/s")
+    header_bits: Integer | None = Field(None, description="bits of header per packet")
+    payload_bits: Integer | None = Field(None, description="bits of the gamma message")
+    processing: Finite | None = Field(None, description="s of modem processing latency")
+    source_level: Finite | None = Field(None, description="dB re 1 uPa @ 1 m")
+    carrier: Finite | None = Field(None, description="kHz, carrier frequency")
+    bandwidth: Finite | None = Field(None, description="kHz")
+    modulation: Literal["fsk", "psk"] | None = None
+
+
+either_modem = _tagged(lambda v: TAG + ("table" if isinstance(v, (dict, BaseModel)) else "name"),
+                       {"table": ModemTable, "name": Text})
+
+
+class TdmaSlot(Table):
+    owner: Text = Field(description="the vehicle that sends in this slot")
+    start: Finite = Field(description="s from the start of the frame")
+    length: Finite = Field(description="s")
+
+
+class TdmaTable(Table):
+    """A TDMA frame: given slots, or round robin (every vehicle one slot, in vehicle order)."""
+    frame: Finite | None = Field(None, description="s; default: a round-robin frame long enough "
+                                                   "for airtime + propagation over max_range + guard")
+    guard: Finite = Field(0.0, description="s of guard time per slot")
+    max_range: Finite | None = Field(None, description="m the round-robin slots must cover "
+                                                       "(default: the range model's interference range)")
+    slots: shaped_list(Annotated[TdmaSlot, Field()], "a list of slot tables") = None  # type: ignore[valid-type]
+
+
+class AlohaTable(Table):
+    period: Finite = Field(description="s between a node's packets")
+    backoff_max: Finite = Field(0.0, description="s, a seeded uniform backoff in [0, backoff_max] per packet")
+
+
+class RangeTable(Table):
+    comm_range: Finite = Field(description="m within which a packet succeeds with p_success")
+    detection_range: Finite = Field(description="m beyond which nothing is received")
+    interference_range: Finite = Field(description="m within which a packet interferes with others")
+    p_success: Finite = Field(1.0, description="success probability inside comm_range")
+
+
+class PhysicalTable(Table):
+    spreading: Finite = Field(1.5, description="spreading exponent (1 cylindrical, 2 spherical)")
+    shipping: Finite = Field(0.5, description="shipping activity in [0, 1] of the ambient noise")
+    wind: Finite = Field(0.0, description="m/s wind speed of the ambient noise")
+
+
+class Channel(Table):
+    """[network.channel]: an acoustic channel (network/acoustic) instead of fixed delays."""
+    modem: either_modem = Field(description="a preset name or a [network.channel.modem] table")  # type: ignore[valid-type]
+    sound_speed: Finite = Field(1500.0, description="m/s")
+    mac: Literal["tdma", "aloha"] = Field(description="medium access")
+    tdma: TdmaTable | None = None
+    aloha: AlohaTable | None = None
+    range: RangeTable | None = Field(None, description="the range success model")
+    physical: PhysicalTable | None = Field(None, description="the physical success model (default)")
+    capture_db: Finite | None = Field(None, description="dB of SINR above which the stronger of two "
+                                                        "overlapping packets survives (none: both lost)")
+
+
 class Network(LinkParts):
     topology: Edges = Field(description="undirected edges; two directed links each")  # type: ignore[valid-type]
     seed: Integer = Field(0, description="seeds every random draw")
@@ -84,3 +150,4 @@ class Network(LinkParts):
     switching: Switching | None = None
     send: Send | None = None
     links: shaped_list(Annotated[LinkOverride, Field()], "a list of tables") = ()  # type: ignore[valid-type]
+    channel: Channel | None = None

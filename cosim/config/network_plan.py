@@ -13,6 +13,7 @@ from network.schedule import (AlwaysUp, BernoulliLoss, DownIntervals, GilbertEll
                               SwitchedEdge, all_up, edge, rng_key)
 
 from . import checks
+from .channel_plan import channel_at_step
 from .errors import ConfigError, NetworkConfigError, from_validation
 from .network import Bernoulli, LinkParts, Network, Outage, Send, Switching
 
@@ -86,8 +87,11 @@ def _build(cfg: Network, nodes: tuple[str, ...], step: float, path: str) -> Netw
                   if spec.jitter is not None else None)
         loss = spec.loss(rng_key(cfg.seed, a, b, "loss")) if spec.loss is not None else None
         links[(a, b)] = Link(a, b, all_up(parts), spec.delay[0], loss, jitter, spec.delay[1])
+    if cfg.channel is None:   # the schedule models alone (the plan as before the channel)
+        return NetworkPlan(links=links, gate=cfg.gate, nodes=nodes, send=send, freshness_steps=freshness,
+                           seed=cfg.seed, switching=switching)
     return NetworkPlan(links=links, gate=cfg.gate, nodes=nodes, send=send, freshness_steps=freshness,
-                       seed=cfg.seed, switching=switching)
+                       seed=cfg.seed, switching=switching, channel=channel_at_step(cfg, nodes, step, path))
 
 
 def _override_keys(entry: Any, nodes: Sequence[str], lpath: str) -> list[tuple[str, str]]:

@@ -19,7 +19,7 @@ from .errors import ScenarioError, from_validation, read_toml
 from .fleet import FleetError, FleetSpec, expand_fleet
 from .mapping import MappingTable
 from .network import Network
-from .types import Finite, Table, Text, shaped_list, shaped_table
+from .types import Bool, Finite, Table, Text, shaped_list, shaped_table
 
 ParamTable = shaped_table(Any, "a table of FMU parameters")
 
@@ -37,6 +37,8 @@ class Coordination(Table):
     k: Finite = Field(description="1/s, coordination gain")
     v_L: Finite = Field(description="1/s, nominal formation speed")
     tau: Finite | None = Field(None, description="s, the delay the law assumes (default: network.delay)")
+    age_compensation: Bool = Field(False, description="use gamma_j + v_L* age_j, the message's age "
+                                                      "compensated at the consensus speed (false: the paper's law)")
 
 
 class Vehicle(Table):
