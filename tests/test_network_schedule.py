@@ -199,7 +199,7 @@ def links_cfg(*entries: dict[str, Any]) -> dict[str, Any]:
 
 BAD_CONFIGS = [
     (paper_cfg(dealy=5.0), r"^network: unknown key\(s\) network\.dealy; did you mean delay\? \(allowed: delay, jitter, outage, "
-     r"down, loss, topology, seed, gate, freshness, switching, send, links\)$"),
+     r"down, loss, topology, seed, gate, freshness, switching, send, links, channel\)$"),
     (paper_cfg(outage={"period": 10.0, "fraction_down": 0.5, "phaze": 0}),
      r"^network\.outage: unknown key\(s\) network\.outage\.phaze; did you mean phase\? \(allowed: period, fraction_down, phase\)$"),
     (links_cfg({"between": ["auv1", "auv2"], "dely": 1.0}),
