@@ -136,10 +136,12 @@ def load_run(scenario_path: Path, build_dir: Path, overrides=()):
 def theory_of(scn) -> TheoryResult:
     """What the paper's analysis says about this scenario (the theory package)."""
     from theory import analyze
+    from .channel_geometry import link_ranges
     pf_types = {v: int(start.get("pf_type", 2)) for v, start in scn.vehicles.items()}
     grid = StepGrid.from_stop_time(scn.stop_time, scn.step)
+    ranges = link_ranges(scn) if getattr(scn.plan, "channel", None) is not None else None
     return analyze(scn.plan, list(scn.vehicles), grid.n_steps, grid.step,
-                   k=scn.k, v_L=scn.v_L, tau=scn.tau, law=scn.law, pf_types=pf_types)
+                   k=scn.k, v_L=scn.v_L, tau=scn.tau, law=scn.law, pf_types=pf_types, channel_ranges=ranges)
 
 
 def _warn_direct_feedthrough(scn) -> None:

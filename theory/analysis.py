@@ -15,6 +15,7 @@ import numpy as np
 from fmus.laws import LAWS, delayed_speed
 from network.schedule import NetworkPlan
 
+from .channel import ChannelAnalysis, channel_notes, implied_plan
 from .connectivity import brief_connectivity_losses, dwell_time, switch_steps, uniformly_connected_in_mean
 from .constants import PFConstants
 from .graphs import EDGE_RULE_REASON, EdgeRule, GraphSequence, graph_sequence
@@ -54,7 +55,8 @@ def _dwell(seq: GraphSequence) -> Dwell:
 
 def build_context(plan: NetworkPlan, seq: GraphSequence, spectra: Sequence[GraphSpectrum], *, k: float,
                   v_L: float, tau: float, law: str, pf_types: Mapping[str, int] | Sequence[int], K: Any,
-                  pf: PFConstants | None, lipschitz: float, v_max: float | None) -> TheoryContext:
+                  pf: PFConstants | None, lipschitz: float, v_max: float | None,
+                  delays: tuple[float, ...] | None = None) -> TheoryContext:
     """The :class:`TheoryContext` of a graph sequence and a law (inputs checked here)."""
     types = _pf_types(seq, pf_types)
     l = float(lipschitz)
@@ -62,7 +64,8 @@ def build_context(plan: NetworkPlan, seq: GraphSequence, spectra: Sequence[Graph
         raise ValueError(f"lipschitz must be >= 0, got {lipschitz!r}")
     K_diag = gain_vector(K, seq.n, k)
     node_set = set(seq.nodes)
-    delays = tuple(lk.delay_steps * seq.step for key, lk in plan.links.items() if set(key) <= node_set)
+    if delays is None:
+        delays = tuple(lk.delay_steps * seq.step for key, lk in plan.links.items() if set(key) <= node_set)
     return TheoryContext(
         seq=seq, bcl=brief_connectivity_losses(~seq.connected, seq.step), ucm=uniformly_connected_in_mean(seq),
         spec=spectral_constants(seq, K_diag, spectra), dwell=_dwell(seq), K_diag=tuple(K_diag.tolist()),
@@ -136,7 +139,8 @@ def _graph_summaries(seq: GraphSequence, spectra: Sequence[GraphSpectrum]) -> tu
                  for g in sorted(listed))
 
 
-def _result(plan: NetworkPlan, ctx: TheoryContext, spectra: Sequence[GraphSpectrum]) -> TheoryResult:
+def _result(plan: NetworkPlan, ctx: TheoryContext, spectra: Sequence[GraphSpectrum],
+            channel: ChannelAnalysis | None = None) -> TheoryResult:
     seq = ctx.seq
     thm52, thm53, lem61, lem62 = theorem_5_2(ctx), theorem_5_3(ctx), lemma_6_1(ctx), lemma_6_2(ctx)
     graphs = _graph_summaries(seq, spectra)
@@ -154,7 +158,8 @@ def _result(plan: NetworkPlan, ctx: TheoryContext, spectra: Sequence[GraphSpectr
                                   tuple(sorted(set(ctx.delays))), ctx.lipschitz, ctx.v_max),
         pf=PFInfo(ctx.types, ctx.pf_type, ctx.pf_assumed, ctx.pf),
         theorem_5_2=thm52, theorem_5_3=thm53, lemma_6_1=lem61, lemma_6_2=lem62,
-        comparable_rate=comparable_rate(ctx, thm52, thm53, (lem61, lem62)), notes=_notes(plan, ctx))
+        comparable_rate=comparable_rate(ctx, thm52, thm53, (lem61, lem62)),
+        notes=_notes(plan, ctx) + channel_notes(channel), channel=channel)
 
 
 def analyze(
@@ -173,6 +178,7 @@ def analyze(
     lipschitz: float = 0.0,
     v_max: float | None = None,
     rule: EdgeRule = "both",
+    channel_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> TheoryResult:
     """Everything the paper's analysis says about a scenario (``.to_json()`` for theory.json).
 
@@ -183,11 +189,17 @@ def analyze(
     a diagonal, or a diagonal matrix).  pf: Assumption 2.2 constants (None: the section-5
     example's, flagged as assumed).  lipschitz: l of v_L (0 for constant v_L).  v_max:
     bound v_M on |v_L| (None: |v_L|).  rule: how directed links make undirected edges.
+    channel_ranges: with an acoustic channel (``plan.channel``), the range interval (m) of each
+    vehicle pair (names sorted), from the geometry; the theorems then read the link process the
+    channel implies (theory/channel.py), its delays the ages of the values when used.
     """
     if law not in LAWS:
         raise ValueError(f"law must be one of {tuple(LAWS)}, got {law!r}")
-    seq = graph_sequence(plan, n_steps, step, nodes=nodes, rule=rule)
+    chan, delays, links_plan = None, None, plan
+    if getattr(plan, "channel", None) is not None:
+        chan, links_plan, delays = implied_plan(plan, nodes or plan.nodes, n_steps, step, channel_ranges)
+    seq = graph_sequence(links_plan, n_steps, step, nodes=nodes, rule=rule)
     spectra = graph_spectra(seq)
-    ctx = build_context(plan, seq, spectra, k=k, v_L=v_L, tau=tau, law=law, pf_types=pf_types, K=K, pf=pf,
-                        lipschitz=lipschitz, v_max=v_max)
-    return _result(plan, ctx, spectra)
+    ctx = build_context(links_plan, seq, spectra, k=k, v_L=v_L, tau=tau, law=law, pf_types=pf_types, K=K, pf=pf,
+                        lipschitz=lipschitz, v_max=v_max, delays=delays)
+    return _result(plan, ctx, spectra, chan)

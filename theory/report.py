@@ -122,13 +122,42 @@ def _comparable_section(r: TheoryResult) -> list[str]:
     return out
 
 
+def _channel_section(r: TheoryResult) -> list[str]:
+    c = r.channel
+    if c is None:
+        return []
+    out = ["", f"Acoustic channel: {c.mac.upper()}, modem {c.modem} (airtime {_g(c.airtime)} s, processing "
+               f"{_g(c.processing)} s), c = {_g(c.sound_speed)} m/s, {c.success_model} success model",
+           f"  {'DETERMINISTIC' if c.deterministic else 'NOT DETERMINISTIC'}: {c.reason}"]
+    if c.frame is not None:
+        out.append(f"  frame {_g(c.frame)} s; collisions: {c.collision_reason}")
+        for i, sl in enumerate(c.slots):
+            ups = ", ".join(f"{a}->{b}" for a, b in sl.links_up) or "none"
+            out.append(f"  slot {i}: {sl.owner} at {_g(sl.start)} s for {_g(sl.length)} s, links that can be up: {ups}"
+                       + ("" if sl.fits else " (the packet may not end in time)"))
+        if c.deterministic:
+            out.append(f"  periodic: BCL alpha = {_g(r.bcl.alpha)}, T0 = {_g(r.bcl.T0)} s over the horizon "
+                       "(the start-up before every first delivery, then connected)" if r.bcl.alpha > 0 else
+                       f"  periodic: BCL alpha = {_g(r.bcl.alpha)}, T0 = {_g(r.bcl.T0)} s")
+    for lk in c.links:
+        rng = ("range unknown" if lk.range_min is None else
+               f"range {_g(lk.range_min)}-{_g(lk.range_max)} m")
+        out.append(f"  {lk.src}->{lk.dst}: {rng}, succeeds {lk.success} (p {_g(lk.p_min)}-{_g(lk.p_max)}), "
+                   f"delay at delivery {_g(lk.delay_min)}-{_g(lk.delay_max)} s, oldest while held "
+                   f"{_g(lk.age_at_use_max)} s")
+    out.append(f"  expected delivered fraction: {_g(c.expected_delivered_fraction)} ({c.expected_note})")
+    out.append("  delay = propagation over the range interval + airtime + processing + the value's age at "
+               "transmission, rounded up to a step")
+    return out
+
+
 def format_report(result: TheoryResult) -> str:
     """A readable terminal report of :func:`theory.analyze`'s result."""
     r, h = result, result.horizon
     out = [f"Theory report ({r.paper})",
            f"horizon {_g(h.duration)} s = {h.n_steps} steps of {_g(h.step)} s; "
            f"nodes: {', '.join(r.nodes)}; gate = {r.gate}"]
-    out += _graphs_section(r) + _constants_section(r)
+    out += _channel_section(r) + _graphs_section(r) + _constants_section(r)
     for name, t in r.theorems().items():
         out += _theorem_section(name, t)
     out += _comparable_section(r)

@@ -254,6 +254,7 @@ class TheoryResult:
     comparable_rate: ComparableRate
     notes: tuple[str, ...]
     paper: str = PAPER
+    channel: Any = None   # theory.channel.ChannelAnalysis of an acoustic channel, or None
 
     def theorems(self) -> dict[str, TheoremResult]:
         """The four results by their JSON key, in the paper's order."""
@@ -275,4 +276,6 @@ class TheoryResult:
         }
         out |= {name: t.to_json() for name, t in self.theorems().items()}
         out |= {"comparable_rate": self.comparable_rate.to_json(), "notes": self.notes}
+        if self.channel is not None:
+            out["channel"] = self.channel.to_json()
         return json_value(out)
