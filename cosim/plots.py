@@ -91,5 +91,7 @@ def plot_run(out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     cols, meta = _load(out_dir)
     vehicles = _vehicles(cols, meta)
-    return [_trajectories(plt, cols, meta, vehicles, out_dir / "trajectories.png"),
-            _coordination(plt, cols, meta, vehicles, out_dir / "coordination.png")]
+    paths = [_trajectories(plt, cols, meta, vehicles, out_dir / "trajectories.png"),
+             _coordination(plt, cols, meta, vehicles, out_dir / "coordination.png")]
+    from .plots_network import plot_network   # network.png when network.csv has the channel's columns
+    return paths + [p for p in (plot_network(out_dir, title=meta.get("title")),) if p is not None]

@@ -29,7 +29,7 @@ from .exit import before_loading_fmus
 from .fmi import load_model
 from .fmi.log import LOG
 from .scenario import Catalog, build_system, load_scenario
-from .summary import SeriesStats, summarize_stats
+from .summary import SeriesStats, channel_summary, summarize_stats
 
 
 def default_build_dir() -> Path:
@@ -222,7 +222,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     stats = SeriesStats(["time", *columns], list(scn.vehicles), scn.transient)   # the summary, streamed
     recorder = ResultsRecorder(out / "results.csv", columns, every=options.record_every, keep=(),
                                formats=RECORD_FORMATS[options.record_format], observers=[stats.update])
-    netlog = NetworkLog(out / "network.csv", grid.step)
+    netlog = NetworkLog(out / "network.csv", grid.step, channel=scn.plan.channel is not None)
     run_id = options.run_id or f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
     models = {fmus[name]: model for name, model in models_by_name.items()}
     before_loading_fmus()   # a caller's process that exits normally (cosim/exit.py)
@@ -261,6 +261,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                         error=None if error is None else (str(error) or type(error).__name__))
     # Samples refused because they were not signed with the run's key (network/auth.py).
     summary["intrusions"] = {"dropped": 0, "keys": {}} if driver is None else driver.intrusions.to_json()
+    if scn.plan.channel is not None:   # delivered fraction and each cause of loss
+        summary["channel"] = channel_summary(netlog.causes)
     _add_theory(summary, scn, out)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if options.plots and recorder.count > 1 and (out / "results.csv").is_file():

@@ -146,3 +146,14 @@ def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_
     if any(math.isnan(x) for x in last):
         out["status"] = "failed" if status == "completed" else status
     return out
+
+
+def channel_summary(causes: Mapping[str, int]) -> dict:
+    """summary.json's "channel": messages per directed link by fate ("" = delivered), as counts
+    and fractions of every link message, and the delivered fraction."""
+    total = sum(causes.values())
+    named = {("delivered" if c == "" else c): n for c, n in sorted(causes.items())}
+    return {"link_messages": total,
+            "delivered_fraction": (causes.get("", 0) / total) if total else None,
+            "by_cause": named,
+            "fraction_by_cause": {c: n / total for c, n in named.items()} if total else {}}
