@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import MISSING, fields, replace
+from dataclasses import MISSING, asdict, fields
 from typing import Any
 
 from . import checks
@@ -77,14 +77,17 @@ def _modem(spec: str | ModemTable, ac: Any, path: str) -> Any:
         return _preset(spec, presets, path)
     given = {f: getattr(spec, f) for f in spec.model_fields_set if f != "preset"}
     if spec.preset is not None:
-        return _checked_modem(replace(_preset(spec.preset, presets, f"{path}.preset"), **given), path)
-    defaults = {"name": "custom"}
-    missing = [f.name for f in fields(ac.Modem) if f.name not in given and f.name not in defaults
-               and f.default is MISSING]
-    if missing:
-        raise ConfigError(f"{path}.{missing[0]}", f"missing: a modem table needs {', '.join(missing)} "
-                                                  f"(or preset = one of {', '.join(presets)})")
-    return _checked_modem(ac.Modem(**{**defaults, **given}), path)
+        base = asdict(_preset(spec.preset, presets, f"{path}.preset"))
+    else:
+        base = {"name": "custom"}
+        missing = [f.name for f in fields(ac.Modem) if f.name not in given and f.name not in base
+                   and f.default is MISSING]
+        if missing:
+            raise ConfigError(f"{path}.{missing[0]}", f"missing: a modem table needs {', '.join(missing)} "
+                                                      f"(or preset = one of {', '.join(presets)})")
+    values = {**base, **given}
+    _check_modem(values, path)
+    return ac.Modem(**values)
 
 
 def _preset(name: str, presets: Any, path: str) -> Any:
@@ -94,16 +97,16 @@ def _preset(name: str, presets: Any, path: str) -> Any:
     return presets[name]
 
 
-def _checked_modem(m: Any, path: str) -> Any:
+def _check_modem(m: dict[str, Any], path: str) -> None:
     for key in ("bit_rate", "carrier", "bandwidth"):
-        _positive(getattr(m, key), f"{path}.{key}", "a number")
-    if not m.payload_bits > 0:
-        raise ConfigError(f"{path}.payload_bits", f"expected a number of bits > 0, got {m.payload_bits!r}")
-    if not m.header_bits >= 0:
-        raise ConfigError(f"{path}.header_bits", f"expected a number of bits >= 0, got {m.header_bits!r}")
-    if not m.processing >= 0:
-        raise ConfigError(f"{path}.processing", f"expected a time >= 0 s, got {m.processing!r}")
-    return m
+        if key in m:
+            _positive(m[key], f"{path}.{key}", "a number")
+    if "payload_bits" in m and not m["payload_bits"] > 0:
+        raise ConfigError(f"{path}.payload_bits", f"expected a number of bits > 0, got {m['payload_bits']!r}")
+    if not m["header_bits"] >= 0:
+        raise ConfigError(f"{path}.header_bits", f"expected a number of bits >= 0, got {m['header_bits']!r}")
+    if "processing" in m and not m["processing"] >= 0:
+        raise ConfigError(f"{path}.processing", f"expected a time >= 0 s, got {m['processing']!r}")
 
 
 def _success(ch: Channel, ac: Any, path: str) -> Any:
