@@ -47,7 +47,7 @@ def test_age_compensation_changes_the_run_only_when_on(cpf, tmp_path):
     assert (tmp_path / "on" / "network.csv").read_bytes() != b""
     g_off, g_on = off.results()["auv1.gamma"], on.results()["auv1.gamma"]
     t = off.results()["time"]
-XX
+    first = int(np.argmax(t >= 3.8))   # before the first delivery (auv1 -> auv2 at 3.8 s) the runs are one
     assert np.array_equal(g_off[:first], g_on[:first])
     assert not np.allclose(g_off[-100:], g_on[-100:])
     # compensated, the group runs faster: gamma_j + v_L* age pulls every vehicle forward
