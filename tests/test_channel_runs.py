@@ -62,7 +62,7 @@ def test_drift_out_of_range_against_the_recorded_positions(cpf, tmp_path):
     rows = _packets(tmp_path / "drift")
     causes = {r["cause"] for r in rows}
     assert causes == {"", "out-of-range"}, causes
-    comm, detection = 120.0, 150.0
+    comm, detection = 20.0, 25.0
     checked = 0
     for r in rows:
         a, b = r["src"], r["dst"]
@@ -72,12 +72,12 @@ def test_drift_out_of_range_against_the_recorded_positions(cpf, tmp_path):
         d = float(np.linalg.norm(pa - pb))
         # the record's distance: transmitter at tx to receiver at the arrival (< 0.3 s later)
         assert float(r["distance"]) == pytest.approx(d, abs=1.0)
-        if d > detection:
-            assert r["cause"] == "out-of-range", (r, d)
+        if d > detection:   # nothing beyond the detection range (by the recorded positions)
+            assert r["cause"] == "out-of-range" and r["status"] == "dropped", (r, d)
             checked += 1
-        elif d < comm - 1.0:
-            assert r["cause"] == "", (r, d)
+        # p_success = 1: decoded exactly within comm_range (the record's own distance)
+        assert (r["cause"] == "out-of-range") == (float(r["distance"]) > comm), r
     assert checked > 100   # the links do leave the range within the run
     out_times = [float(r["tx_time"]) for r in rows if r["cause"] == "out-of-range" and r["src"] == "auv2"
                  and r["dst"] == "auv3"]
-    assert 500.0 < min(out_times) < 700.0
+    assert 350.0 < min(out_times) < 550.0   # 20 m apart near g = 160, ~0.38 1/s (the scenario file)
