@@ -156,4 +156,6 @@ def channel_summary(causes: Mapping[str, int]) -> dict:
     return {"link_messages": total,
             "delivered_fraction": (causes.get("", 0) / total) if total else None,
             "by_cause": named,
-            "fraction_by_cause": {c: n / total for c, n in named.items()} if total else {}}
+            "fraction_by_cause": {c: n / total for c, n in named.items()} if total else {},
+            "note": "graph_connected_fraction and predicted_mean_rate read the links' own schedules, which "
+                    "the channel does not change: see theory.json's channel for its link process"}

@@ -128,3 +128,26 @@ def test_scenario_age_compensation_key(tmp_path):
     assert read_scenario("scenarios/paper-fig5.toml")[0].coordination.age_compensation is False
     with pytest.raises(ScenarioError, match=r"coordination\.age_compensation"):
         read_scenario("scenarios/paper-tdma.toml", ['coordination.age_compensation="yes"'])
+
+
+def test_wiring_positions_and_age_slots():
+    """cosim/scenario.py: with a channel each vehicle publishes its x, y, z and its coordination
+    FMU gets each slot's age; without, the paper's 3-element slots and no position."""
+    from types import SimpleNamespace
+
+    from cosim.scenario import _coordination_start, _publication, _subscription
+    chan = SimpleNamespace(plan=plan(net(tdma={"frame": 12.0})), age_compensation=False)
+    pub = _publication(chan, "auv2")
+    assert (pub.node, pub.instance, pub.variable) == ("auv2", "auv2", "gamma")
+    assert pub.position == (("auv2", "x"), ("auv2", "y"), ("auv2", "z"))
+    sub = _subscription(chan, "auv2", "auv2_coord")
+    assert sub.slots == (("auv1", "nbr1_gamma", "nbr1_valid", "nbr1_age"), ("auv3", "nbr2_gamma", "nbr2_valid", "nbr2_age"))
+    paper = SimpleNamespace(plan=plan({"topology": [["auv1", "auv2"], ["auv2", "auv3"]], "delay": 5.0}),
+                            age_compensation=False, law="6.9", k=0.1, v_L=0.5, tau=5.0)
+    assert _publication(paper, "auv2").position == ()
+    assert _subscription(paper, "auv2", "auv2_coord").slots == (("auv1", "nbr1_gamma", "nbr1_valid"),
+                                                                ("auv3", "nbr2_gamma", "nbr2_valid"))
+    assert _coordination_start(paper) == {"law": 69, "k": 0.1, "v_L": 0.5, "tau": 5.0}   # as before
+    aged = SimpleNamespace(**{**vars(paper), "age_compensation": True})
+    assert _coordination_start(aged)["age_compensation"] is True
+    assert _subscription(aged, "auv1", "auv1_coord").slots == (("auv2", "nbr1_gamma", "nbr1_valid", "nbr1_age"),)
