@@ -38,6 +38,9 @@ def test_paper_tdma_by_hand():
         assert lk.success == "always"
         assert (lk.delay_min, lk.delay_max) == (pytest.approx(3.8), pytest.approx(3.8))
         assert lk.age_at_use_max == pytest.approx(3.8 + 11.9)   # held for the 120 steps of a frame
+        # held from 3.8 to 15.7 s each frame: mean 9.75 s (the scenario's tau), less a little for
+        # the last window, which the horizon cuts short
+        assert 9.7 < lk.age_mean < 9.75
     # Every edge is up (both directions) from auv3's first delivery, 8 + 3.8 s: disconnected for
     # the first 118 steps only; Definition 3.1: alpha = 118/12000, T0 = 11.8 s (that window).
     assert r.bcl.alpha == pytest.approx(118 / N, abs=1e-15)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -46,6 +46,7 @@ class LinkDelay:
     delay_max: float | None
     age_at_use_max: float | None   # s, the oldest the value gets while held (freshness)
     slots: tuple[int, ...] = ()    # TDMA: the slots of the frame in which the link can be up
+    age_mean: float | None = None  # s, the mean age at use over the up steps (every packet delivered)
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,17 @@ def _up_mask(ch: Any, times: Sequence[float], r: float, h: float, fresh: int, n_
     return up
 
 
+def _mean_age(ch: Any, times: Sequence[float], r: float, h: float, fresh: int, n_steps: int) -> float | None:
+    """Mean of (k - s) h over the steps k at which the latest delivered message (send step s) is held."""
+    age = np.full(n_steps, np.nan)
+    for t in times:
+        s, d = _deliver_step(t, r, ch, h)
+        k = np.arange(min(d, n_steps), min(d + fresh, n_steps))
+        age[k] = (k - s) * h
+    held = age[~np.isnan(age)]
+    return float(held.mean()) if held.size else None
+
+
 def _tdma_slots(ch: Any, links: Mapping[tuple[str, str], LinkDelay], longest: float | None) -> tuple[
         tuple[SlotUse, ...], bool | None, str]:
     mac, air, c = ch.mac, ch.modem.airtime, ch.sound_speed
@@ -204,6 +216,9 @@ def analyze_channel(channel: Any, links: Sequence[tuple[str, str]], nodes: Seque
         rr = 0.0 if r is None else r[1]
         up[(a, b)] = (_up_mask(ch, times[a], rr, h, freshness_steps, n_steps) if kind != "never"
                       else np.zeros(n_steps, dtype=bool))
+        if d_lo is not None and kind != "never":
+            per_link[(a, b)] = replace(per_link[(a, b)], age_mean=_mean_age(ch, times[a], rr, h, freshness_steps,
+                                                                           n_steps))
     longest = None if ranges is None else max((r[1] for r in ranges.values()), default=0.0)
     model = "range" if isinstance(ch.success, RangeSuccess) else "physical"
     random_links = [f"{a}->{b}" for (a, b), lk in per_link.items() if lk.success == "sometimes"]

@@ -144,10 +144,11 @@ def _channel_section(r: TheoryResult) -> list[str]:
                f"range {_g(lk.range_min)}-{_g(lk.range_max)} m")
         out.append(f"  {lk.src}->{lk.dst}: {rng}, succeeds {lk.success} (p {_g(lk.p_min)}-{_g(lk.p_max)}), "
                    f"delay at delivery {_g(lk.delay_min)}-{_g(lk.delay_max)} s, oldest while held "
-                   f"{_g(lk.age_at_use_max)} s")
+                   f"{_g(lk.age_at_use_max)} s, mean age at use {_g(lk.age_mean)} s")
     out.append(f"  expected delivered fraction: {_g(c.expected_delivered_fraction)} ({c.expected_note})")
     out.append("  delay = propagation over the range interval + airtime + processing + the value's age at "
-               "transmission, rounded up to a step")
+               "transmission, rounded up to a step; the mean age at use is a fair tau for the law "
+               "(v_L / (1 + k mean age): the speed the group averages to)")
     return out
 
 
