@@ -298,8 +298,11 @@ def _has_channel(scn: Scenario) -> bool:
 
 def _publication(scn: Scenario, name: str) -> Publication:
     """The vehicle's gamma; with an acoustic channel also its position (NED m): the composite
-    AUV's x, y, z outputs, or a split vehicle's contract inputs x, y, z of its path follower,
-    which the master sets from the vehicle FMU's outputs through the mapping (frames, units)."""
+    AUV's x, y, z outputs, or a split vehicle's contract inputs x, y, z of its path follower
+    (instance `name` too), which the master sets from the vehicle FMU's outputs through the
+    mapping (frames, units, offsets). Read at the start of step k, those inputs still hold the
+    vehicle's position of step k - 1 (they are set later in the step): a split vehicle's
+    position lags one step, |v| h (0.15 m at 1.5 m/s and h = 0.1 s, 0.1 ms of propagation)."""
     if not _has_channel(scn):
         return Publication(name, name, "gamma")
     return Publication(name, name, "gamma", position=((name, "x"), (name, "y"), (name, "z")))
