@@ -127,3 +127,4 @@ def call_every_kernel(package: str) -> None:
     split.vehicle_advance(x, [0.0, 0.0, 0.0, 0.0], 0.1, 0.05, setup.vehicle)
     split.controller_forces(x, 0.0, setup.vehicle, setup.path, setup.control)
     split.target_advance(0.0, 0.0, x, 0.5, 0.1, 0.05, cl.PF_TYPE_I, setup.vehicle, setup.path, setup.control)
+    split.true_errors(x, 0.0, setup.path)

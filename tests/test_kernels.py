@@ -32,14 +32,14 @@ def close(a, b) -> float:
 def test_closed_loop_kernel_follows_the_readable_closed_loop(start) -> None:
     setup = cl.auv_setup(start)
     n, dt = cl.sub_steps(0.1, setup.internal_step)
-    args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control)
+    args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, cl.ENV_ZERO)
     y_k, y_p, worst = setup.y0.copy(), setup.y0.copy(), 0.0
     for k in range(150):  # 15 s: the vehicle turns onto its path, the controller works hard
         v_r = 0.5 - 0.1 * np.sin(0.05 * k)
         y_k, out_k = K.closed_loop_advance(y_k, v_r, dt, n, *args)
         y_p = cl.closed_loop_step_py(y_p, v_r, dt, n, *args)
         worst = max(worst, close(y_k, y_p), close(out_k, cl.outputs_py(y_p, v_r, setup)),
-                    close(K.closed_loop_outputs(y_k, v_r, setup.vehicle, setup.path, setup.control), out_k))
+                    close(K.closed_loop_outputs(y_k, v_r, setup.vehicle, setup.path, setup.control, cl.ENV_ZERO), out_k))
     assert worst < REL
     assert close(y_p, setup.y0) > 1e-3  # it moved
 
@@ -59,7 +59,7 @@ def test_vehicle_kernel_follows_the_readable_vehicle(start) -> None:
     worst = 0.0
     for k in range(100):
         forces = [8.0 + np.sin(0.1 * k), 0.05 * np.cos(0.2 * k), -0.3, 0.4 * np.sin(0.07 * k)]
-        x_k, out_k = K.vehicle_advance(x_k, *forces, 0.05, 2, setup.vehicle)
+        x_k, out_k = K.vehicle_advance(x_k, *forces, 0.05, 2, setup.vehicle, 0.0, 0.0, 0.0)
         x_p = split.vehicle_step_py(x_p, forces[0], np.array(forces[1:]), 0.05, 2, setup.vehicle)
         worst = max(worst, close(x_k, x_p), close(out_k, split.contract_outputs(x_p)))
     assert worst < REL

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import importlib
 
-__all__ = ["closed_loop", "coordination", "kernels", "params", "path", "pf_controller", "split", "vehicle"]
+__all__ = ["closed_loop", "coordination", "environment", "kernels", "params", "path", "path_build", "path_kernels",
+           "pf_controller", "split", "vehicle"]
 
 
 def __getattr__(name: str):

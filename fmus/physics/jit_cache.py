@@ -26,7 +26,7 @@ FMU_PACKAGE = "cpf_physics"  # the name fmus/build.py bundles the physics under
 CACHE_ENV = "CPF_NUMBA_CACHE_DIR"
 # The compiled entry points the FMUs call (fmus/physics/kernels.py); precompile covers them.
 ENTRY_POINTS = ("closed_loop_advance", "closed_loop_outputs", "vehicle_advance", "state_control",
-                "target_advance")
+                "target_advance", "true_errors")
 
 
 def jit_enabled() -> bool:

@@ -14,7 +14,12 @@ Entry points (called from Python; each allocates only its result):
   closed_loop_outputs  the outputs at a state;
   vehicle_advance      n RK4 sub-steps of the vehicle alone, forces held, and its contract outputs;
   state_control        the PF controller at a vehicle state (split.controller_forces);
-  target_advance       (gamma, eta) of the virtual target over n RK4 sub-steps, vehicle held.
+  target_advance       (gamma, eta) of the virtual target over n RK4 sub-steps, vehicle held;
+  true_errors          the true PF error, cross-track error and path leg at a vehicle state.
+The composite's `env` (N_ENV) holds what is constant over a communication step: the ocean
+current (p' = R nu_r + v_c, nu_r relative to the water) and the navigation error the
+controller sees (it acts on p + env[3:6]); zeros are still water and perfect navigation,
+the same numbers as without (x + 0.0 == x).
 """
 from __future__ import annotations
 
@@ -23,12 +28,13 @@ import math
 import numpy as np
 
 from ._jit import jit
-from .params import (CDELTA1, CKE, CKETA, CKPHI, CKROLL, CKZ, CVL, PC1, PC2, PPHI, PT, PZ0, VB, VJ1,
-                     VJ2, VJ3, VKPP, VM1, VM2, VM3, VMQQ, VMUW, VNRR, VNUV, VW, VXUU, VYUV, VYVV, VZB,
-                     VZUW, VZWW)
+from .params import (CDELTA1, CKE, CKETA, CKPHI, CKROLL, CKZ, CVL, VB, VJ1, VJ2, VJ3, VKPP, VM1, VM2, VM3,
+                     VMQQ, VMUW, VNRR, VNUV, VW, VXUU, VYUV, VYVV, VZB, VZUW, VZWW)
+from .path_kernels import cross_track, path_eval, path_leg
 
 PF_TYPE_I = 1      # as closed_loop.PF_TYPE_I (not imported: closed_loop imports this module)
-N_OUTPUTS = 23     # len(closed_loop.OUTPUTS)
+N_OUTPUTS = 30     # len(closed_loop.OUTPUTS)
+N_ENV = 6          # env: the current (N, E, D, m/s) over the step, then the navigation error (3, m)
 N_CONTRACT = 12    # len(split.CONTRACT_OUTPUTS)
 
 # -- small algebra on tuples -----------------------------------------------------------------
@@ -178,15 +184,16 @@ def _nu_dot(nu, om, R, u1, vp):
 
 
 @jit
-def _vehicle_rhs(x, u1, u2, vp, out):
-    """dx/dt of (7.1)-(7.2) at the state x[0:13], written into out[0:13]."""
+def _vehicle_rhs(x, u1, u2, vp, cur, out):
+    """dx/dt of (7.1)-(7.2) at the state x[0:13], written into out[0:13]; nu relative to the
+    water, p' = R nu + cur (an irrotational current, constant over the step: Fossen 2011, 10.3)."""
     q = (x[3], x[4], x[5], x[6])
     nu, om = (x[7], x[8], x[9]), (x[10], x[11], x[12])
     R = _rot(q)
     pd = _mv(R, nu)
     nud = _nu_dot(nu, om, R, u1, vp)
     torque = _add(_f_omega(nu, om, R, vp), u2)
-    out[0], out[1], out[2] = pd
+    out[0], out[1], out[2] = pd[0] + cur[0], pd[1] + cur[1], pd[2] + cur[2]
     out[3] = -0.5 * (q[1] * om[0] + q[2] * om[1] + q[3] * om[2])
     out[4] = 0.5 * (q[0] * om[0] + q[2] * om[2] - q[3] * om[1])
     out[5] = 0.5 * (q[0] * om[1] + q[3] * om[0] - q[1] * om[2])
@@ -196,15 +203,6 @@ def _vehicle_rhs(x, u1, u2, vp, out):
 
 
 # -- the PF controller (path.py, pf_controller.py) ---------------------------------------------
-
-
-@jit
-def _helix(gamma, pp):
-    c1, c2, w = pp[PC1], pp[PC2], 2.0 * math.pi / pp[PT]
-    ang = w * gamma + pp[PPHI]
-    c, s = math.cos(ang), math.sin(ang)
-    return ((c1 * c, c1 * s, c2 * gamma + pp[PZ0]), (-c1 * w * s, c1 * w * c, c2),
-            (-c1 * w * w * c, -c1 * w * w * s, 0.0), (c1 * w ** 3 * s, -c1 * w ** 3 * c, 0.0))
 
 
 @jit
@@ -252,7 +250,7 @@ def _control(p, q, nu, om, gamma, vp, pp, cp):
     R = _rot(q)
     m, j = (vp[VM1], vp[VM2], vp[VM3]), (vp[VJ1], vp[VJ2], vp[VJ3])
     k_e, k_phi, v_L, d1 = cp[CKE], cp[CKPHI], cp[CVL], cp[CDELTA1]
-    pd, pd1, pd2, pd3 = _helix(gamma, pp)
+    pd, pd1, pd2, pd3 = path_eval(gamma, pp)
     e, a, b = _mtv(R, _sub(p, pd)), _mtv(R, pd1), _mtv(R, pd2)
     minv_e = _div(e, m)
     phi = _add(_sub(nu, _scale(v_L, a)), _scale(k_e, minv_e))
@@ -282,9 +280,10 @@ def _control(p, q, nu, om, gamma, vp, pp, cp):
 
 
 @jit
-def _control_at(y, vp, pp, cp):
-    """_control at the closed-loop (or vehicle) state array y, gamma = y[13]."""
-    return _control((y[0], y[1], y[2]), (y[3], y[4], y[5], y[6]), (y[7], y[8], y[9]),
+def _control_at(y, vp, pp, cp, env):
+    """_control at the closed-loop state array y, gamma = y[13], the position as navigation
+    has it (p + env[3:6])."""
+    return _control((y[0] + env[3], y[1] + env[4], y[2] + env[5]), (y[3], y[4], y[5], y[6]), (y[7], y[8], y[9]),
                     (y[10], y[11], y[12]), y[13], vp, pp, cp)
 
 
@@ -292,10 +291,10 @@ def _control_at(y, vp, pp, cp):
 
 
 @jit
-def _closed_rhs(y, v_r, pf_type, vp_plant, vp_model, pp, cp, out):
+def _closed_rhs(y, v_r, pf_type, vp_plant, vp_model, pp, cp, env, out):
     """closed_loop.closed_loop_rhs at y, written into out (15)."""
-    u1, u2, alpha3, _ = _control_at(y, vp_model, pp, cp)
-    _vehicle_rhs(y, u1, u2, vp_plant, out)
+    u1, u2, alpha3, _ = _control_at(y, vp_model, pp, cp, env)
+    _vehicle_rhs(y, u1, u2, vp_plant, (env[0], env[1], env[2]), out)
     if pf_type == PF_TYPE_I:
         out[13] = v_r + y[14]
         out[14] = -alpha3 - cp[CKETA] * y[14]
@@ -324,32 +323,36 @@ def _combine(y, k, dt):
 
 
 @jit
-def _rk4_closed(y, n, dt, v_r, pf_type, vp_plant, vp_model, pp, cp):
+def _rk4_closed(y, n, dt, v_r, pf_type, vp_plant, vp_model, pp, cp, env):
     """closed_loop.closed_loop_step_py on y in place (one work buffer for the stages)."""
     k, stage = np.empty((4, y.shape[0])), np.empty(y.shape[0])
     for _ in range(n):
         for s in range(4):
             _stage(y, k, s, dt, stage)
-            _closed_rhs(stage, v_r, pf_type, vp_plant, vp_model, pp, cp, k[s])
+            _closed_rhs(stage, v_r, pf_type, vp_plant, vp_model, pp, cp, env, k[s])
         _combine(y, k, dt)
 
 
 @jit
-def _rk4_vehicle(x, n, dt, u1, u2, vp):
+def _rk4_vehicle(x, n, dt, u1, u2, vp, cur):
     """split.vehicle_step_py on x in place, the forces (u1, u2) held."""
     k, stage = np.empty((4, x.shape[0])), np.empty(x.shape[0])
     for _ in range(n):
         for s in range(4):
             _stage(x, k, s, dt, stage)
-            _vehicle_rhs(stage, u1, u2, vp, k[s])
+            _vehicle_rhs(stage, u1, u2, vp, cur, k[s])
         _combine(x, k, dt)
 
 
 @jit
-def _write_outputs(y, v_r, vp, pp, cp, out):
-    """closed_loop.outputs at y, in OUTPUTS order, into out (23)."""
-    u1, u2, _, e = _control_at(y, vp, pp, cp)
-    roll, pitch, yaw = _euler(_rot((y[3], y[4], y[5], y[6])))
+def _write_outputs(y, v_r, vp, pp, cp, env, out):
+    """closed_loop.outputs at y, in OUTPUTS order, into out (N_OUTPUTS)."""
+    u1, u2, _, _ = _control_at(y, vp, pp, cp, env)
+    R = _rot((y[3], y[4], y[5], y[6]))
+    p = (y[0], y[1], y[2])
+    pd, pd1, _, _ = path_eval(y[13], pp)
+    e = _mtv(R, _sub(p, pd))  # the TRUE path-following error
+    roll, pitch, yaw = _euler(R)
     out[0], out[1], out[2] = y[13], v_r + y[14], y[14]
     out[3], out[4], out[5] = y[0], y[1], y[2]
     out[6], out[7], out[8] = roll, pitch, yaw
@@ -358,30 +361,33 @@ def _write_outputs(y, v_r, vp, pp, cp, out):
     out[15], out[16], out[17] = e
     out[18] = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
     out[19], out[20], out[21], out[22] = u1, u2[0], u2[1], u2[2]
+    out[23], out[24], out[25] = y[0] + env[3], y[1] + env[4], y[2] + env[5]
+    out[26], out[27] = cross_track(p, pd, pd1), path_leg(y[13], pp)
+    out[28], out[29] = env[0], env[1]
 
 
 @jit
-def closed_loop_advance(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp):
+def closed_loop_advance(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, env):
     """(y after n_sub RK4 sub-steps of size dt, the outputs there): closed_loop_step + outputs."""
     y = y.copy()
-    _rk4_closed(y, n_sub, dt, v_r, pf_type, vp_plant, vp_model, pp, cp)
+    _rk4_closed(y, n_sub, dt, v_r, pf_type, vp_plant, vp_model, pp, cp, env)
     out = np.empty(N_OUTPUTS)
-    _write_outputs(y, v_r, vp_model, pp, cp, out)
+    _write_outputs(y, v_r, vp_model, pp, cp, env, out)
     return y, out
 
 
 @jit
-def closed_loop_outputs(y, v_r, vp_model, pp, cp):
+def closed_loop_outputs(y, v_r, vp_model, pp, cp, env):
     out = np.empty(N_OUTPUTS)
-    _write_outputs(y, v_r, vp_model, pp, cp, out)
+    _write_outputs(y, v_r, vp_model, pp, cp, env, out)
     return out
 
 
 @jit
-def vehicle_advance(x, u1, u2x, u2y, u2z, dt, n_sub, vp):
-    """(x after split.vehicle_step, its 12 contract outputs)."""
+def vehicle_advance(x, u1, u2x, u2y, u2z, dt, n_sub, vp, cur_n, cur_e, cur_d):
+    """(x after split.vehicle_step, its 12 contract outputs); the current (m/s, NED) held."""
     x = x.copy()
-    _rk4_vehicle(x, n_sub, dt, u1, (u2x, u2y, u2z), vp)
+    _rk4_vehicle(x, n_sub, dt, u1, (u2x, u2y, u2z), vp, (cur_n, cur_e, cur_d))
     out = np.empty(N_CONTRACT)
     roll, pitch, yaw = _euler(_rot((x[3], x[4], x[5], x[6])))
     out[0], out[1], out[2] = x[0], x[1], x[2]
@@ -425,3 +431,16 @@ def target_advance(gamma, eta, x, v_r, dt, n_sub, vp, pp, cp):
         gamma += dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
         eta += dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
     return gamma, eta
+
+
+@jit
+def true_errors(x, gamma, pp):
+    """[e_x, e_y, e_z, cross_track, path_leg] of the vehicle state x (13) against p_d(gamma)."""
+    R = _rot((x[3], x[4], x[5], x[6]))
+    p = (x[0], x[1], x[2])
+    pd, pd1, _, _ = path_eval(gamma, pp)
+    e = _mtv(R, _sub(p, pd))
+    out = np.empty(5)
+    out[0], out[1], out[2] = e
+    out[3], out[4] = cross_track(p, pd, pd1), path_leg(gamma, pp)
+    return out

@@ -61,7 +61,28 @@ PATH_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("c2", 0.05, "m", "depth change per unit of gamma (paper 7.1.2)"),
     ParamSpec("T", 400.0, "1", "gamma per turn (paper 7.1.2)"),
     ParamSpec("phi_d", -3.0 * np.pi / 4.0, "rad", "phase of the helix (paper 7.1.2)"),
-    ParamSpec("z0", 0.0, "m", "depth offset of this vehicle's helix (paper: -10, -5, 0 m)"),
+    ParamSpec("z0", 0.0, "m", "depth offset of this vehicle's helix (paper: -10, -5, 0 m); the depth of the planar paths"),
+    # The other families (docs/paths.md); planar ones are parameterised by arc length (m).
+    ParamSpec("path_x0", 0.0, "m", "line, lawnmower: start north; circle: centre north"),
+    ParamSpec("path_y0", 0.0, "m", "line, lawnmower: start east; circle: centre east"),
+    ParamSpec("path_heading", 0.0, "rad", "line, lawnmower: direction of the first leg from north, clockwise; "
+              "circle: bearing from the centre of the point at gamma = 0"),
+    ParamSpec("circle_radius", 40.0, "m", "circle radius"),
+    ParamSpec("leg_length", 150.0, "m", "lawnmower: length of each straight leg"),
+    ParamSpec("leg_spacing", 50.0, "m", "lawnmower: distance between adjacent legs (>= 2 turn_radius)"),
+    ParamSpec("turn_radius", 25.0, "m", "lawnmower: radius of the turns"),
+    ParamSpec("turn_transition", 10.0, "m", "lawnmower: arc length over which each curvature change is smoothed (0: plain arcs)"),
+    ParamSpec("offset_along", 0.0, "m", "formation: this vehicle's point at gamma is the reference point at gamma + offset_along"),
+    ParamSpec("offset_cross", 0.0, "m", "formation: offset to starboard of the reference path, horizontal"),
+)
+
+# Non-Real path parameters: (name, default, FMI type, doc).
+PATH_CHOICES: tuple[tuple[str, object, str, str], ...] = (
+    ("path", "helix", "String", "path family: helix, line, circle, lawnmower, waypoints"),
+    ("path_waypoints", "", "String", "waypoints: 'x,y,z; x,y,z; ...' (m, NED, >= 2 points)"),
+    ("circle_direction", 1, "Integer", "circle: +1 clockwise seen from above (to starboard), -1 counter-clockwise"),
+    ("n_legs", 4, "Integer", "lawnmower: number of straight legs"),
+    ("first_turn", 1, "Integer", "lawnmower: +1 first turn to starboard, -1 to port"),
 )
 
 # Backstepping PF controller of the appendix (gains tuned here; the paper gives none).
@@ -100,7 +121,7 @@ N_CONTROL = len(CONTROL_PARAMS)
 (VM1, VM2, VM3, VJ1, VJ2, VJ3, VXUU, VYVV, VZWW, VKPP, VMQQ, VNRR,
  VYUV, VZUW, VMUW, VNUV, VW, VB, VZB) = range(19)
 N_VEHICLE_ARRAY = 19
-(PC1, PC2, PT, PPHI, PZ0) = range(5)
+(PC1, PC2, PT, PPHI, PZ0) = range(1, 6)  # slot 0: the path family code (path.py)
 (CKE, CKPHI, CKZ, CKETA, CDELTA1, CKROLL, CVL) = range(7)
 
 
@@ -125,8 +146,10 @@ def vehicle_array(given: Mapping[str, float] | None = None) -> np.ndarray:
     ], dtype=np.float64)
 
 
-def path_array(given: Mapping[str, float] | None = None) -> np.ndarray:
-    return np.array(_values(PATH_PARAMS, given or {}, "path"), dtype=np.float64)
+def path_array(given: Mapping[str, object] | None = None) -> np.ndarray:
+    """The packed path (fmus/physics/path.py) of the path parameters in `given`."""
+    from .path_build import pack_path  # scipy, for the waypoint spline, only when asked
+    return pack_path(given or {})
 
 
 def control_array(given: Mapping[str, float] | None = None) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .params import CDELTA1, CKE, CKPHI, CKROLL, CKZ, CVL, VJ1, VJ2, VJ3, VM1, VM2, VM3
-from .path import helix
+from .path import path_point
 from .vehicle import cross, f_nu, f_nu_rate, f_omega, matTvec, matvec, nu_dot, quat_to_rot, skew
 
 
@@ -103,7 +103,7 @@ def beta1_terms(p, R, nu, gamma, vp, pp, cp):
     """Steps 1-2: e, a, b, phi, h1, the pseudo-inverse pieces and beta1 (4)."""
     m = np.array([vp[VM1], vp[VM2], vp[VM3]])
     k_e, k_phi, v_L = cp[CKE], cp[CKPHI], cp[CVL]
-    pd, pd1, pd2, pd3 = helix(gamma, pp)
+    pd, pd1, pd2, pd3 = path_point(gamma, pp)
     e = matTvec(R, p - pd)
     a = matTvec(R, pd1)
     b = matTvec(R, pd2)

@@ -28,8 +28,11 @@ import numpy as np
 from ._jit import JIT_ENABLED
 from .closed_loop import INITIAL_PARAMS, PF_TYPE_I, PF_TYPE_II, SETUP_DEFAULTS, sub_steps
 from .params import CKETA, VEHICLE_PARAMS, vehicle_array
+from .path import cross_track, path_leg, path_point
 from .pf_controller import pf_control
 from .vehicle import N_STATE, euler_to_quat, quat_to_rot, rot_to_euler, vehicle_rhs
+
+STILL = (0.0, 0.0, 0.0)
 
 # The contract's variables, in order (name, doc [unit]); docs/vehicle-contract.md.
 from fmus.contract import (CONTRACT_INPUT_NAMES, CONTRACT_INPUTS, CONTRACT_OUTPUT_NAMES,  # noqa: E402,F401
@@ -65,40 +68,42 @@ def vehicle_setup(values: Mapping[str, object]) -> tuple[np.ndarray, np.ndarray,
     return x0, vp, _positive_step(v["internal_step"])
 
 
-def vehicle_step_py(x, u1, u2, dt, n_sub, vp):
-    """n_sub RK4 sub-steps of (7.1)-(7.2) with the forces (u1, u2) held; quaternion renormalised
-    after each sub-step exactly as closed_loop_step does."""
+def vehicle_step_py(x, u1, u2, dt, n_sub, vp, current=STILL):
+    """n_sub RK4 sub-steps of (7.1)-(7.2) with the forces (u1, u2) and the current (NED, m/s)
+    held; quaternion renormalised after each sub-step exactly as closed_loop_step does."""
     x = x.copy()
     for _ in range(n_sub):
-        k1 = vehicle_rhs(x, u1, u2, vp)
-        k2 = vehicle_rhs(x + 0.5 * dt * k1, u1, u2, vp)
-        k3 = vehicle_rhs(x + 0.5 * dt * k2, u1, u2, vp)
-        k4 = vehicle_rhs(x + dt * k3, u1, u2, vp)
+        k1 = vehicle_rhs(x, u1, u2, vp, current)
+        k2 = vehicle_rhs(x + 0.5 * dt * k1, u1, u2, vp, current)
+        k3 = vehicle_rhs(x + 0.5 * dt * k2, u1, u2, vp, current)
+        k4 = vehicle_rhs(x + dt * k3, u1, u2, vp, current)
         x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         qn = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
         x[3:7] = x[3:7] / qn
     return x
 
 
-def vehicle_step(x, u1, u2, dt, n_sub, vp):
+def vehicle_step(x, u1, u2, dt, n_sub, vp, current=STILL):
     """vehicle_step_py, compiled when numba is on."""
     if JIT_ENABLED:
         from .kernels import vehicle_advance as kernel
-        return kernel(x, float(u1), float(u2[0]), float(u2[1]), float(u2[2]), float(dt), int(n_sub), vp)[0]
-    return vehicle_step_py(x, u1, u2, dt, n_sub, vp)
+        c = [float(v) for v in current]
+        return kernel(x, float(u1), float(u2[0]), float(u2[1]), float(u2[2]), float(dt), int(n_sub), vp, *c)[0]
+    return vehicle_step_py(x, u1, u2, dt, n_sub, vp, current)
 
 
 def vehicle_advance(x: np.ndarray, forces, step_size: float, internal_step: float,
-                    vp: np.ndarray) -> tuple[np.ndarray, list[float]]:
-    """One communication step of the vehicle, forces = (force_x, torque_x, torque_y, torque_z):
-    the new state and its contract outputs."""
+                    vp: np.ndarray, current=STILL) -> tuple[np.ndarray, list[float]]:
+    """One communication step of the vehicle, forces = (force_x, torque_x, torque_y, torque_z),
+    in the current (N, E, D, m/s) held over the step: the new state and its contract outputs."""
     n, dt = sub_steps(step_size, internal_step)
     f = [float(v) for v in forces]
     if JIT_ENABLED:
         from .kernels import vehicle_advance as kernel
-        x, out = kernel(x, f[0], f[1], f[2], f[3], dt, n, vp)
+        x, out = kernel(x, f[0], f[1], f[2], f[3], dt, n, vp, float(current[0]), float(current[1]),
+                        float(current[2]))
         return x, out.tolist()
-    x = vehicle_step_py(x, f[0], np.array(f[1:4]), dt, n, vp)
+    x = vehicle_step_py(x, f[0], np.array(f[1:4]), dt, n, vp, current)
     return x, contract_outputs(x)
 
 
@@ -177,3 +182,17 @@ def target_advance_py(gamma: float, eta: float, x: np.ndarray, v_r: float, step_
         gamma += dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
         eta += dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
     return gamma, eta
+
+
+def true_errors_py(x: np.ndarray, gamma: float, pp: np.ndarray) -> list[float]:
+    """[e_x, e_y, e_z, cross_track, path_leg] of the true vehicle state x against p_d(gamma)."""
+    e = quat_to_rot(x[3:7]).T @ (x[0:3] - path_point(gamma, pp)[0])
+    return [float(e[0]), float(e[1]), float(e[2]), cross_track(x[0:3], gamma, pp), path_leg(gamma, pp)]
+
+
+def true_errors(x: np.ndarray, gamma: float, pp: np.ndarray) -> list[float]:
+    """true_errors_py, compiled when numba is on."""
+    if JIT_ENABLED:
+        from .kernels import true_errors as kernel
+        return kernel(x, float(gamma), pp).tolist()
+    return true_errors_py(x, gamma, pp)

@@ -115,14 +115,18 @@ def nu_dot(nu: np.ndarray, omega: np.ndarray, R: np.ndarray, u1: float, vp: np.n
     return np.array([rhs[0] / vp[VM1], rhs[1] / vp[VM2], rhs[2] / vp[VM3]])
 
 
-def vehicle_rhs(x: np.ndarray, u1: float, u2: np.ndarray, vp: np.ndarray) -> np.ndarray:
-    """dx/dt of (7.1)-(7.2); the quaternion obeys q_dot = q (x) (0, omega) / 2."""
+def vehicle_rhs(x: np.ndarray, u1: float, u2: np.ndarray, vp: np.ndarray, current=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """dx/dt of (7.1)-(7.2); the quaternion obeys q_dot = q (x) (0, omega) / 2.
+
+    nu is the velocity relative to the water; with an irrotational current v_c (NED, m/s,
+    constant over the step) M nu_r' + C nu_r + D nu_r + g = tau holds unchanged and only
+    p' = R nu_r + v_c sees it (Fossen 2011, 10.3)."""
     q = x[3:7]
     nu = x[7:10]
     om = x[10:13]
     R = quat_to_rot(q)
     dx = np.empty(N_STATE)
-    dx[0:3] = matvec(R, nu)
+    dx[0:3] = matvec(R, nu) + np.asarray(current, dtype=float)
     dx[3] = -0.5 * (q[1] * om[0] + q[2] * om[1] + q[3] * om[2])
     dx[4] = 0.5 * (q[0] * om[0] + q[2] * om[2] - q[3] * om[1])
     dx[5] = 0.5 * (q[0] * om[1] + q[3] * om[0] - q[1] * om[2])
