@@ -17,8 +17,8 @@ try:
     import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
 except ImportError:  # in the source tree
     from fmus import physics
-from cpf_fmu_support import (FastRealGetters, boolean_parameter, guarded, integer_parameter, list_outputs,
-                             real_parameter, register_parameters)
+from cpf_fmu_support import (FastRealGetters, boolean_parameter, choice_parameters, guarded, integer_parameter,
+                             list_outputs, real_parameter, register_parameters)
 
 from_params = physics.params
 _sum = np.add.reduce   # a.sum() without its Python wrapper: the same reduction
@@ -34,6 +34,11 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         self._vehicle_names = register_parameters(self, from_params.VEHICLE_PARAMS)
         self._path_names = register_parameters(self, from_params.PATH_PARAMS)
         self._control_names = register_parameters(self, from_params.CONTROL_PARAMS)
+        env = physics.environment
+        self._mission_names = [*choice_parameters(self, from_params.PATH_CHOICES),
+                               *register_parameters(self, env.CURRENT_PARAMS + env.NAV_PARAMS),
+                               *choice_parameters(self, [(*env.CURRENT_SEED[:2], "Integer", env.CURRENT_SEED[2]),
+                                                         (*env.NAV_SEED[:2], "Integer", env.NAV_SEED[2])])]
         for name, default, doc in cl.INITIAL_PARAMS:   # the position: on the default path
             real_parameter(self, name, from_params.DEFAULT_START.get(name, default), doc)
         boolean_parameter(self, "init_gamma_closest", cl.SETUP_DEFAULTS["init_gamma_closest"],
@@ -43,7 +48,7 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         real_parameter(self, "internal_step", cl.SETUP_DEFAULTS["internal_step"],
                        "largest RK4 sub-step inside do_step [s]")
         self._setup_names = ([*self._vehicle_names, *self._path_names, *self._control_names]
-                             + [n for n, _, _ in cl.INITIAL_PARAMS] + list(cl.SETUP_DEFAULTS))
+                             + [n for n, _, _ in cl.INITIAL_PARAMS] + list(cl.SETUP_DEFAULTS) + self._mission_names)
         self.v_r = 0.5
         self.register_variable(Real("v_r", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous,
@@ -63,11 +68,11 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         """(y, v_r) -> (y, outputs) over one step of `step_size`: closed_loop.advance with
         the sub-steps and the kernel looked up once per step size, not at every call."""
         setup = self._setup
-        if not cl.JIT_ENABLED:
+        if not cl.JIT_ENABLED or setup.mission:  # current or navigation: their slots too
             return lambda y, v_r: cl.advance(y, v_r, step_size, setup)
         closed_loop_advance = physics.kernels.closed_loop_advance
         n, dt = cl.sub_steps(step_size, setup.internal_step)
-        args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control)
+        args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, cl.ENV_ZERO)
 
         def advance(y, v_r):
             y, out = closed_loop_advance(y, float(v_r), dt, n, *args)

@@ -12,7 +12,7 @@ import operator
 import traceback
 from typing import Callable, Iterable
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 
@@ -45,6 +45,21 @@ def boolean_parameter(slave, name: str, default: bool, doc: str) -> None:
     setattr(slave, name, bool(default))
     slave.register_variable(Boolean(name, causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed, description=doc))
+
+
+def string_parameter(slave, name: str, default: str, doc: str) -> None:
+    setattr(slave, name, str(default))
+    slave.register_variable(String(name, causality=Fmi2Causality.parameter,
+                                   variability=Fmi2Variability.fixed, description=doc))
+
+
+def choice_parameters(slave, choices: Iterable[tuple[str, object, str, str]]) -> list[str]:
+    """Register (name, default, "String" | "Integer", doc) parameters; returns their names."""
+    names = []
+    for name, default, kind, doc in choices:
+        (string_parameter if kind == "String" else integer_parameter)(slave, name, default, doc)
+        names.append(name)
+    return names
 
 
 def real_output(slave, name: str, doc: str, getter: Callable[[], float] | None = None) -> None:

@@ -158,7 +158,9 @@ def mission_after(y_before: np.ndarray, y_phys: np.ndarray, h: float, setup: "Au
     t, k = y_before[M_T] + h, int(y_before[M_STEP])
     nav = env_.dead_reckon(y_before[M_NAV:M_NAV + 3], quat_to_rot(y_before[3:7]), y_before[7:10], h)
     nxt = int(y_before[M_FIX])
-    if env_.fix_due(setup.nav, t, nxt):
+    if not setup.nav.active:  # perfect navigation (the current alone is on)
+        nav = y_phys[0:3].copy()
+    elif env_.fix_due(setup.nav, t, nxt):
         nav, nxt = env_.fix(setup.nav, y_phys[0:3], t, nxt)
     speed, direction = env_.current_next(setup.current, y_before[M_SPEED], y_before[M_DIR], k, h)
     m[:] = (t, k + 1, speed, direction, nav[0], nav[1], nav[2], nxt)
