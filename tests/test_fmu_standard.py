@@ -227,7 +227,8 @@ def test_fmpy_validate_finds_no_problems(fmu_paths, name):
 # 2. The interface in modelDescription.xml -----------------------------------------------
 
 AUV_OUTPUTS = {"gamma", "gamma_dot", "eta", "x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w",
-               "p", "q", "r", "e_x", "e_y", "e_z", "e_norm", "u1", "u2_x", "u2_y", "u2_z"}
+               "p", "q", "r", "e_x", "e_y", "e_z", "e_norm", "u1", "u2_x", "u2_y", "u2_z",
+               "x_nav", "y_nav", "z_nav", "cross_track", "path_leg", "current_n", "current_e"}
 
 
 def _description(path: Path):
@@ -259,7 +260,7 @@ def test_auv_model_description(fmu_paths):
 
     specs = [*params.VEHICLE_PARAMS, *params.PATH_PARAMS, *params.CONTROL_PARAMS]
     expected = ({s.name for s in specs} | {n for n, _, _ in closed_loop.INITIAL_PARAMS}
-                | {"init_gamma_closest", "pf_type", "internal_step"})
+                | {"init_gamma_closest", "pf_type", "internal_step"} | set(closed_loop.MISSION_DEFAULTS))
     assert by("parameter") == expected
     assert {"c1", "c2", "T", "phi_d", "z0", "pf_type", "internal_step", "k_e", "delta1", "v_L",
             "init_x", "init_y", "init_z", "mass"} <= expected

@@ -38,6 +38,7 @@ import pytest
 from cosim.fmi import FmuError, load_model
 from cosim.engine.master import Master, MasterOptions
 from cosim.engine.system import Connection, InstanceSpec, System
+from fmus.physics import environment as ENV
 from fmus.physics import params as P
 from fmus.physics import split
 from tests.conftest import ROOT
@@ -157,14 +158,17 @@ def test_variables_are_the_contract(fmu_paths):
         return lambda c: {n for n, v in variables.items() if v.causality == c}
 
     veh = by("CpfVehicle")
-    assert veh("input") == contract_in and veh("output") == contract_out
-    assert veh("parameter") == VEHICLE_NAMES
+    assert veh("input") == contract_in and veh("output") == contract_out | {"current_n", "current_e"}
+    current = {s.name for s in ENV.CURRENT_PARAMS} | {"current_seed"}
+    assert veh("parameter") == VEHICLE_NAMES | current
     pf = by("CpfPathFollower")
     assert pf("input") == contract_out | {"v_r"}
-    assert pf("output") == contract_in | {"gamma", "gamma_dot", "eta", "e_x", "e_y", "e_z", "e_norm"}
+    assert pf("output") == contract_in | {"gamma", "gamma_dot", "eta", "e_x", "e_y", "e_z", "e_norm",
+                                          "x_nav", "y_nav", "z_nav", "cross_track", "path_leg"}
     assert pf("parameter") == (vehicle_params | {s.name for s in P.PATH_PARAMS} | {s.name for s in P.CONTROL_PARAMS}
                                | {"pf_type", "init_gamma", "init_gamma_closest", "init_x", "init_y", "init_z",
-                                  "init_eta", "internal_step"})
+                                  "init_eta", "internal_step"} | {n for n, _, _, _ in P.PATH_CHOICES}
+                               | {s.name for s in ENV.NAV_PARAMS} | {"nav_seed"})
 
 
 # -- split vs composite ----------------------------------------------------------------------
