@@ -38,10 +38,57 @@ def _internal_step(value: Any, step: float | None) -> str | None:
     return None if value > 0 else f"expected a positive RK4 sub-step in s, got {value!r}"
 
 
-# Domains of our own FMUs' parameters beyond their declared type.
+def _one_of(*allowed: Any) -> Callable[[Any, float | None], str | None]:
+    return lambda value, step: None if value in allowed else f"expected one of {list(allowed)}, got {value!r}"
+
+
+def _at_least(low: float, what: str, strict: bool = False) -> Callable[[Any, float | None], str | None]:
+    def check(value: Any, step: float | None) -> str | None:
+        ok = value > low if strict else value >= low
+        return None if ok else f"expected {what} ({'>' if strict else '>='} {low:g}), got {value!r}"
+    return check
+
+
+def _waypoints(value: Any, step: float | None) -> str | None:
+    if value == "":
+        return None  # only read when path = "waypoints" (checked with the table, below)
+    from fmus.physics.path_build import parse_waypoints  # NumPy only: no numba, no scipy
+    try:
+        parse_waypoints(value)
+    except ValueError as exc:
+        return str(exc).split(": ", 1)[-1]
+    return None
+
+
+PATH_FAMILIES = ("helix", "line", "circle", "lawnmower", "waypoints")  # fmus/physics/path.py
+
+# Domains of our own FMUs' parameters beyond their declared type (docs/paths.md).
 DOMAINS: dict[str, Callable[[Any, float | None], str | None]] = {
     "pf_type": _pf_type, "internal_step": _internal_step,
+    "path": _one_of(*PATH_FAMILIES), "path_waypoints": _waypoints,
+    "circle_direction": _one_of(1, -1), "first_turn": _one_of(1, -1),
+    "n_legs": _at_least(1, "at least one leg"),
+    "circle_radius": _at_least(0.0, "a positive radius in m", strict=True),
+    "turn_radius": _at_least(0.0, "a positive radius in m", strict=True),
+    "leg_length": _at_least(0.0, "a positive length in m", strict=True),
+    "turn_transition": _at_least(0.0, "a length in m"),
+    "current_speed_sigma": _at_least(0.0, "a standard deviation in m/s"),
+    "current_direction_sigma": _at_least(0.0, "a standard deviation in rad"),
+    "current_tau": _at_least(0.0, "a correlation time in s", strict=True),
+    "nav_fix_period": _at_least(0.0, "a period in s (0: perfect navigation)"),
+    "nav_fix_sigma": _at_least(0.0, "a standard deviation in m"),
 }
+
+
+def _table_problem(table: Mapping[str, Any], defaults: Mapping[str, Any]) -> tuple[str, str] | None:
+    """Domains across keys (key, problem): the lawnmower's spacing, the waypoints' presence."""
+    v = {**defaults, **table}
+    if v.get("path") == "lawnmower" and v.get("leg_spacing", 0.0) < 2.0 * v.get("turn_radius", 0.0):
+        return "leg_spacing", (f"expected >= 2 turn_radius = {2.0 * v['turn_radius']:g} m, "
+                               f"got {v['leg_spacing']!r}")
+    if v.get("path") == "waypoints" and not str(v.get("path_waypoints", "")).strip():
+        return "path_waypoints", "path = \"waypoints\" needs 'x,y,z; x,y,z; ...' (m, at least 2 points)"
+    return None
 
 
 def check_params(where: str, table: Mapping[str, Any], model: Any, step: float | None = None) -> None:
@@ -58,3 +105,19 @@ def check_params(where: str, table: Mapping[str, Any], model: Any, step: float |
         problem = DOMAINS[key](value, step) if ours and key in DOMAINS else None
         if problem:
             raise ConfigError(f"{where}.{key}", problem)
+    if ours:
+        defaults = {n: _start(v) for n, v in params.items()}
+        across = _table_problem(table, defaults)
+        if across:
+            raise ConfigError(f"{where}.{across[0]}", across[1])
+
+
+def _start(var: Any) -> Any:
+    """A parameter's start value as a Python value of its type (None when absent)."""
+    start = getattr(var, "start", None)
+    if start is None or var.type == "String":
+        return start
+    try:
+        return int(start) if var.type in ("Integer", "Int32") else float(start)
+    except (TypeError, ValueError):
+        return start
