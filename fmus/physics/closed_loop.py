@@ -250,12 +250,15 @@ def advance(y: np.ndarray, v_r: float, step_size: float, setup: AuvSetup) -> tup
     state and its outputs, as step() then outputs() but with one kernel call (two with the
     mission slots: the outputs at t_k + h see the new current and estimate)."""
     n, dt = sub_steps(step_size, setup.internal_step)
+    if JIT_ENABLED and not setup.mission:  # the paper's case: one kernel call, nothing else
+        from .kernels import closed_loop_advance
+        y, out = closed_loop_advance(y, float(v_r), dt, n, setup.pf_type, setup.vehicle, setup.vehicle,
+                                     setup.path, setup.control, ENV_ZERO)
+        return y, out.tolist()
     args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, env_of(y))
     if JIT_ENABLED:
         from .kernels import closed_loop_advance
         y_new, out = closed_loop_advance(y[0:N_CLOSED], float(v_r), dt, n, *args)
-        if not setup.mission:
-            return y_new, out.tolist()
     else:
         y_new = closed_loop_step_py(y[0:N_CLOSED], v_r, dt, n, *args)
         if not setup.mission:
