@@ -6,7 +6,8 @@
    as CpfAuv's do_step calls it (cl.advance: new state and outputs), against the readable
    functions CPF_NO_JIT=1 runs (closed_loop_step_py + outputs_py), timed in this process.
    Also the split FMUs' step (vehicle_advance + controller_forces, and target_advance for
-   Type I).  Goal: compiled / pure Python <= 1/300.
+   Type I).  Goal: compiled / pure Python <= 1/300.  Also a lawnmower AUV (docs/paths.md), in still
+   water and with a current and noisy fixes (the mission slots advanced in Python).
 2. --before REV: the same figures for the code at git revision REV (a temporary worktree;
    its numba cache compiles there first), so before and after are timed in one run.
 3. --first-run: `cpf run` of the paper scenario with a fresh build folder and an empty
@@ -80,7 +81,33 @@ def kernel_figures() -> dict:
                 split.target_advance_py(y[13], 0.0, x, 0.5, 0.1, 0.05, setup.pf_type, *s)
             row["split_python_us"] = per_call(split_py, 2.0) * 1e6
         figures[label] = row
+    mission = mission_figures(cl)
+    if mission:
+        figures["lawnmower"] = mission
     return figures
+
+
+LAWNMOWER = {"path": "lawnmower", "v_L": 0.8, "delta1": -1.0, "k_e": 40.0, "init_x": -3.0, "init_u": 0.8,
+             "current_speed": 0.2, "current_direction": 1.0, "nav_fix_period": 1.0, "nav_fix_sigma": 0.3}
+
+
+def mission_figures(cl) -> dict:
+    """The same step on a lawnmower, in still water and perfect navigation, then with a current and
+    noisy fixes (the mission slots: Python around the kernel); none for code without the families."""
+    try:
+        still = cl.auv_setup({k: v for k, v in LAWNMOWER.items() if not k.startswith(("current", "nav"))})
+    except KeyError:
+        return {}
+    mission = cl.auv_setup(LAWNMOWER)
+    row = {}
+    for key, setup in (("compiled_us", still), ("mission_us", mission)):
+        y = cl.step(setup.y0, 0.8, 10.0, setup)
+        row[key] = per_call(lambda: cl.advance(y, 0.8, 0.1, setup)) * 1e6  # noqa: B023
+    py_step, py_out = cl.closed_loop_step_py, cl.outputs_py
+    y = cl.step(still.y0, 0.8, 10.0, still)
+    row["python_us"] = per_call(lambda: py_out(py_step(y, 0.8, 0.05, 2, still.pf_type, still.vehicle, still.vehicle,
+                                                       still.path, still.control), 0.8, still), 2.0) * 1e6
+    return row
 
 
 def run_child(tree: Path, env: dict | None = None) -> dict:
@@ -141,6 +168,8 @@ def main() -> None:
             ratio = row["python_us"] / row["compiled_us"]
             print(f"{when:6s} {label:7s} AUV step: compiled {row['compiled_us']:8.1f} us, pure Python "
                   f"{row['python_us']:8.1f} us: 1/{ratio:.0f} (goal 1/300)")
+            if "mission_us" in row:
+                print(f"{'':6s} {label:7s} with a current and noisy fixes: {row['mission_us']:8.1f} us")
             if "split_python_us" in row:
                 print(f"{'':6s} {label:7s} split step: compiled {row['split_compiled_us']:6.1f} us, pure Python "
                       f"{row['split_python_us']:8.1f} us: 1/{row['split_python_us'] / row['split_compiled_us']:.0f}")

@@ -127,11 +127,7 @@ class AuvSetup:
     internal_step: float
     current: env_.CurrentSpec = env_.CurrentSpec()
     nav: env_.NavSpec = env_.NavSpec()
-
-    @property
-    def mission(self) -> bool:
-        """Current or navigation on: y carries the MISSION slots."""
-        return self.current.active or self.nav.active
+    mission: bool = False  # current or navigation on: y carries the MISSION slots (a field: read every step)
 
 
 def mission_start(y: np.ndarray, current: env_.CurrentSpec, nav: env_.NavSpec) -> np.ndarray:
@@ -191,9 +187,10 @@ def auv_setup(values: Mapping[str, object]) -> AuvSetup:
     y[I_GAMMA] = closest_gamma(y[0:3], pp) if v["init_gamma_closest"] else float(v["init_gamma"])
     y[I_ETA] = float(v["init_eta"]) if pf_type == PF_TYPE_I else 0.0
     current, nav = env_.current_spec(v), env_.nav_spec(v)
-    if current.active or nav.active:
+    mission = current.active or nav.active
+    if mission:
         y = mission_start(y, current, nav)
-    return AuvSetup(y, vp, pp, cp, pf_type, internal_step, current, nav)
+    return AuvSetup(y, vp, pp, cp, pf_type, internal_step, current, nav, mission)
 
 
 # The AUV's outputs, in order (name, doc [unit]); `outputs` returns values in this order.
