@@ -102,7 +102,10 @@ def test_lawnmower_geometry() -> None:
 
 def test_lawnmower_turns_fit_the_spacing() -> None:
     """With transitions, a U-turn of radius r needs a little more than 2 r: the arc tightens."""
-    assert turn_radius_for(61.0, 25.0, 10.0) == 25.0  # a quarter turn advances ~ r + L / 2 = 30.07 m
+    for r, length in ((25.0, 10.0), (20.0, 10.0), (30.0, 15.0), (25.0, 5.0)):  # docs/paths.md's rule
+        need = 2.0 * r + length + length ** 2 / (28.8 * r)
+        assert 2.0 * quarter_turn_advance(r, length) == pytest.approx(need, abs=0.002 * length)
+        assert turn_radius_for(need + 0.01, r, length) == r and turn_radius_for(need - 0.05, r, length) < r
     r = turn_radius_for(50.0, 25.0, 10.0)
     assert 19.0 < r < 25.0 and 2.0 * quarter_turn_advance(r, 10.0) == pytest.approx(50.0, abs=1e-9)
     pp = pack_path({**LAWN, "path_heading": 0.0, "path_x0": 0.0, "path_y0": 0.0})

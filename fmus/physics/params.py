@@ -69,7 +69,7 @@ PATH_PARAMS: tuple[ParamSpec, ...] = (
               "circle: bearing from the centre of the point at gamma = 0"),
     ParamSpec("circle_radius", 40.0, "m", "circle radius"),
     ParamSpec("leg_length", 150.0, "m", "lawnmower: length of each straight leg"),
-    ParamSpec("leg_spacing", 50.0, "m", "lawnmower: distance between adjacent legs (>= 2 turn_radius)"),
+    ParamSpec("leg_spacing", 70.0, "m", "lawnmower: distance between adjacent legs (>= 2 turn_radius; the turns keep turn_radius from 2 r + L + L^2 / (28.8 r) on (L = turn_transition), else they tighten)"),
     ParamSpec("turn_radius", 25.0, "m", "lawnmower: radius of the turns"),
     ParamSpec("turn_transition", 10.0, "m", "lawnmower: arc length over which each curvature change is smoothed (0: plain arcs)"),
     ParamSpec("offset_along", 0.0, "m", "formation: this vehicle's point at gamma is the reference point at gamma + offset_along"),
