@@ -4,6 +4,8 @@ A thin wrapper: the physics lives in cpf_physics (fmus/physics in the source tre
 bundled into the FMU's resources.  Input: the reference speed v_r from coordination.
 The closed loop is integrated in do_step with fixed RK4 sub-steps no longer than
 `internal_step`, landing exactly on the communication point.
+Paths (String parameter `path`: helix, line, circle, lawnmower, waypoints), ocean current and
+navigation (off by default): docs/paths.md; outputs x_nav .. current_e beside the true state.
 """
 from __future__ import annotations
 
