@@ -24,6 +24,7 @@ from .config.errors import ConfigError, ScenarioError, did_you_mean, nearest
 from .config.network import Network
 from .config.network_plan import build_plan
 from .config.mapping import MappingTable
+from .config.mission import MISSION_OUTPUTS, mission_used
 from .config.params import check_params
 from .config.scenario import SECTIONS, SPLIT_KEYS, ScenarioFile, Vehicle, apply_overrides, read_scenario
 from .engine.grid import GridError, StepGrid
@@ -145,7 +146,8 @@ def _checked_parts(source: Path, cfg: ScenarioFile) -> _Parts:
 def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: Catalog) -> Scenario:
     run, coord = cfg.run, cfg.coordination
     parts = _checked_parts(source, cfg)
-    record = list(run.record) if run.record is not None else list(DEFAULT_RECORD)
+    record = list(run.record) if run.record is not None else list(DEFAULT_RECORD) + (   # + the mission outputs
+        list(MISSION_OUTPUTS) if mission_used(raw.get("vehicle_defaults"), raw.get("vehicles", {})) else [])
     outputs = catalog.auv.names("output")
     for r in record:
         if r not in outputs:
@@ -312,4 +314,4 @@ def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_
         m = sv.mapping[contract]
         scale, offset = m.inverse()
         connections.append(Connection(name, contract, dyn, m.variable, scale, offset))
-    record += [(name, var) for var in SPLIT_RECORD]
+    record += [(name, var) for var in SPLIT_RECORD + tuple(v for v in MISSION_OUTPUTS if v in scn.record)]

@@ -18,6 +18,7 @@ from fmus.contract import COORDINATION_LAWS
 from .errors import ScenarioError, from_validation, read_toml
 from .fleet import FleetError, FleetSpec, expand_fleet
 from .mapping import MappingTable
+from .mission import CurrentSpec, MissionError, NavigationSpec, expand_mission
 from .network import Network
 from .types import Finite, Table, Text, shaped_list, shaped_table
 
@@ -62,6 +63,8 @@ class ScenarioFile(Table):
     vehicle_defaults: ParamTable = None  # type: ignore[valid-type]
     vehicles: shaped_table(Vehicle, "a table of [vehicles.<name>] tables") = None  # type: ignore[valid-type]
     fleet: FleetSpec | None = None  # expanded into vehicles and network.topology before validation
+    current: CurrentSpec | None = None  # expanded into every vehicle's FMU parameters (cosim/config/mission.py)
+    navigation: NavigationSpec | None = None  # likewise
 
 
 SECTIONS = tuple(ScenarioFile.model_fields)
@@ -92,9 +95,9 @@ def read_scenario(path: Path | str, overrides: Sequence[str] = ()) -> tuple[Scen
     """The validated scenario file (and the raw dict after --set); ScenarioError names file and key."""
     source = Path(path)
     raw = apply_overrides(read_toml(source, "scenario", ScenarioError), overrides, source)
-    try:   # a [fleet] section becomes vehicles and a topology (so `--set fleet.n=30` works)
-        raw = expand_fleet(raw)
-    except FleetError as exc:
+    try:   # a [fleet] section becomes vehicles and a topology (so `--set fleet.n=30` works),
+        raw = expand_mission(expand_fleet(raw))   # then [current], [navigation] every vehicle's parameters
+    except (FleetError, MissionError) as exc:
         raise exc.located(source, ScenarioError) from None
     try:
         return ScenarioFile.model_validate(raw), raw
