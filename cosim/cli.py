@@ -70,6 +70,9 @@ def _cmd_run(args) -> int:
         pairs = {p: x for p, x in s["final_coordination_errors"].items() if p.startswith(first + "-")}
         print("final coordination errors: " + ", ".join(f"{p} {x:.3e}" for p, x in pairs.items())
               + f" (max over all pairs {s['max_final_coordination_error']:.3e})")
+    if args.animate and outcome.error is None:   # animation.gif in the run folder
+        from .animate import animate_run
+        print(f"animation: {animate_run(outcome.out_dir)}")
     if outcome.error is not None:
         print(f"cpf run: {s['status']}: {outcome.error}", file=sys.stderr)
         return 130 if s["status"] == "interrupted" else 1
@@ -83,6 +86,18 @@ def _cmd_plot(args) -> int:
             print(path)
     except FileNotFoundError as exc:
         print(f"cpf plot: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _cmd_animate(args) -> int:
+    from .animate import AnimateOptions, animate_run
+    try:
+        options = AnimateOptions(out=Path(args.out) if args.out else None, fps=args.fps, every=args.every,
+                                 view=args.view)
+        print(animate_run(Path(args.run_dir), options))
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"cpf animate: {exc}", file=sys.stderr)
         return 2
     return 0
 
@@ -216,6 +231,7 @@ def _add_run_parser(sub) -> None:
                    help="override a scenario value, e.g. --set network.delay=2.0 (repeatable)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip trajectories.png and coordination.png")
+    r.add_argument("--animate", action="store_true", help="also write animation.gif of the fleet (cpf animate)")
     r.add_argument("--run-id", help="key-space name of this run (default: scenario name + random)")
     r.add_argument("--network-sessions", choices=["shared", "per-port"],
                    default=_default(RunOptions, "network_sessions"),
@@ -312,9 +328,21 @@ def _add_plot_parser(sub) -> None:
     pl.set_defaults(fn=_cmd_plot)
 
 
+def _add_animate_parser(sub) -> None:
+    from .animate import VIEWS, AnimateOptions
+    an = sub.add_parser("animate", help="animate a run folder: the fleet moving, its paths and links (GIF, or MP4)")
+    an.add_argument("run_dir")
+    an.add_argument("--out", help="output file, .gif (default RUN_DIR/animation.gif) or .mp4 (needs ffmpeg)")
+    an.add_argument("--fps", type=int, default=_default(AnimateOptions, "fps"), help="frames per second (default: %(default)s)")
+    an.add_argument("--every", type=int, default=None, metavar="N",
+                    help=f"result rows per frame (default: at most {_default(AnimateOptions, 'max_frames')} frames)")
+    an.add_argument("--view", choices=VIEWS, default=_default(AnimateOptions, "view"), help="default: %(default)s")
+    an.set_defaults(fn=_cmd_animate)
+
+
 # In the order `cpf --help` lists them.
 _SUBCOMMANDS = (_add_build_parser, _add_run_parser, _add_node_parser, _add_check_fmu_parser, _add_schema_parser,
-                _add_theory_parser, _add_monitor_parser, _add_sweep_parser, _add_plot_parser)
+                _add_theory_parser, _add_monitor_parser, _add_sweep_parser, _add_plot_parser, _add_animate_parser)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -91,5 +91,9 @@ def plot_run(out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     cols, meta = _load(out_dir)
     vehicles = _vehicles(cols, meta)
+    from .plots_mission import has_mission, mission_plots, run_transient
+    if has_mission(cols, vehicles):   # any path family, currents, navigation (cosim/plots_mission.py)
+        return mission_plots(plt, cols, meta, vehicles, out_dir, run_transient(out_dir)) + [
+            _coordination(plt, cols, meta, vehicles, out_dir / "coordination.png")]
     return [_trajectories(plt, cols, meta, vehicles, out_dir / "trajectories.png"),
             _coordination(plt, cols, meta, vehicles, out_dir / "coordination.png")]
