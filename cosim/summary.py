@@ -21,6 +21,47 @@ def decay_rate(t: np.ndarray, err: np.ndarray, t_from: float, floor: float = 1e-
     return float(-slope)
 
 
+class MissionStats:
+    """The mission numbers of summary.json, streamed: after the transient, each vehicle's largest
+    |cross_track| (m, from its own offset path), the formation error (largest, over vehicles and time,
+    of sqrt((gamma_i - mean gamma)^2 + cross_track_i^2): m from the vehicle's slot in the formation
+    for the arc-length path families, whose gamma is metres along the reference path) and the along
+    spread (max - min gamma); over the whole run, each vehicle's RMS navigation error (horizontal
+    |p_nav - p|, m). Empty when the run has no mission outputs."""
+
+    def __init__(self, col: Mapping[str, int], vehicles: Sequence[str], transient: float):
+        self.cross = [v for v in vehicles if f"{v}.cross_track" in col and f"{v}.gamma" in col]
+        self._c = [col[f"{v}.cross_track"] for v in self.cross]
+        self._g = [col[f"{v}.gamma"] for v in self.cross]
+        self.nav = [v for v in vehicles if all(f"{v}.{c}" in col for c in ("x", "y", "x_nav", "y_nav"))]
+        self._nav = [[col[f"{v}.{c}"] for c in ("x", "y", "x_nav", "y_nav")] for v in self.nav]
+        self.cross_max = np.full(len(self.cross), -np.inf)
+        self.formation_max = self.spread_max = -np.inf
+        self.nav_sq, self.rows = np.zeros(len(self.nav)), 0
+
+    def update(self, rows: np.ndarray, after: np.ndarray) -> None:
+        self.rows += len(rows)
+        for i, (x, y, xn, yn) in enumerate(self._nav):
+            self.nav_sq[i] += float(np.sum((rows[:, xn] - rows[:, x]) ** 2 + (rows[:, yn] - rows[:, y]) ** 2))
+        if not self.cross or not after.any():
+            return
+        ct, g = rows[after][:, self._c], rows[after][:, self._g]
+        self.cross_max = np.maximum(self.cross_max, np.abs(ct).max(axis=0))
+        along = g - g.mean(axis=1, keepdims=True)
+        self.formation_max = max(self.formation_max, float(np.sqrt(along ** 2 + ct ** 2).max()))
+        self.spread_max = max(self.spread_max, float((g.max(axis=1) - g.min(axis=1)).max()))
+
+    def to_json(self) -> dict:
+        out: dict = {}
+        if self.cross and np.isfinite(self.cross_max).all():
+            out["max_cross_track_after_transient"] = {v: float(m) for v, m in zip(self.cross, self.cross_max)}
+            out["max_formation_error_after_transient"] = self.formation_max
+            out["max_along_spread_after_transient"] = self.spread_max
+        if self.nav and self.rows:
+            out["navigation_error_rms"] = {v: float(np.sqrt(s / self.rows)) for v, s in zip(self.nav, self.nav_sq)}
+        return out
+
+
 class SeriesStats:
     """What the summary needs from the time series, accumulated block by block, so a run of any
     length and fleet size keeps O(vehicles) numbers instead of its table (a ResultsRecorder
@@ -46,6 +87,7 @@ class SeriesStats:
         self._n, self._mt, self._my, self._m2t, self._cty = (np.zeros(pairs) for _ in range(5))
         self._pending: list[np.ndarray] = []                  # [t, gammas] rows of the open chunk
         self._pending_rows = 0
+        self.mission = MissionStats(col, vehicles, transient)
 
     def update(self, rows: np.ndarray) -> None:
         if not len(rows):
@@ -53,6 +95,7 @@ class SeriesStats:
         self.count += len(rows)
         self.last = np.array(rows[-1], dtype=float)
         after = rows[:, 0] >= self.transient
+        self.mission.update(rows, after)
         if after.any() and self._e:
             self.any_after = True
             self.pf_max = np.maximum(self.pf_max, rows[after][:, self._e].max(axis=0))   # NaN stays NaN
@@ -142,6 +185,9 @@ def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_
         # "The decay of gamma_13 during outages").
         "predicted_mean_rate": k * frac,
     }
+    mission = stats.mission.to_json()
+    if mission:
+        out["mission"] = mission
     out["final_time"] = float(last[0])
     if any(math.isnan(x) for x in last):
         out["status"] = "failed" if status == "completed" else status
