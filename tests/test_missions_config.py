@@ -29,9 +29,9 @@ def test_parallel_lines_are_a_line_abreast_formation_centred_on_the_reference_li
                and (v["path_x0"], v["path_y0"]) == (10.0, -4.0) for v in vs.values())
     nx, ny = _starboard(heading)
     tx, ty = math.cos(heading), math.sin(heading)
-    for v in vs.values():   # 5 m behind and 3 m to starboard of its own line's start, heading along it
+    for v, behind in zip(vs.values(), (5.0, 9.0, 13.0, 17.0, 5.0)):   # behind, 3 m to starboard of its own line
         dx, dy = v["init_x"] - (10.0 + v["offset_cross"] * nx), v["init_y"] - (-4.0 + v["offset_cross"] * ny)
-        assert dx * tx + dy * ty == pytest.approx(-5.0) and dx * nx + dy * ny == pytest.approx(3.0)
+        assert dx * tx + dy * ty == pytest.approx(-behind) and dx * nx + dy * ny == pytest.approx(3.0)
         assert v["init_yaw"] == pytest.approx(heading) and v["init_z"] == v["z0"] + 2.0 == 12.0
 
 
@@ -44,7 +44,8 @@ def test_nested_circles_are_concentric_and_start_near_their_own_circle():
         radii.append(40.0 - v["offset_cross"])
         # the point at gamma = 0 is due north of the centre; clockwise seen from above it heads east
         assert v["init_yaw"] == pytest.approx(math.pi / 2)
-        assert math.hypot(v["init_x"], v["init_y"]) == pytest.approx(math.hypot(radii[-1] - 3.0, 5.0))
+    for v, behind, r in zip(vs.values(), (5.0, 9.0, 13.0), radii):
+        assert math.hypot(v["init_x"], v["init_y"]) == pytest.approx(math.hypot(r - 3.0, behind))
     assert radii == [50.0, 40.0, 30.0]
 
 
@@ -64,7 +65,7 @@ def test_a_lawnmower_survey_is_one_line_and_gets_its_geometry():
 def test_explicit_offsets_make_any_formation_and_must_match_n():
     vs = _vehicles({"n": 3, "paths": "lines", "offsets": [[0.0, 0.0], [-10.0, -10.0], [-10.0, 10.0]]})
     assert [(v["offset_along"], v["offset_cross"]) for v in vs.values()] == [(0.0, 0.0), (-10.0, -10.0), (-10.0, 10.0)]
-    assert vs["auv2"]["init_x"] == pytest.approx(-15.0) and vs["auv2"]["init_y"] == pytest.approx(-7.0)
+    assert vs["auv2"]["init_x"] == pytest.approx(-19.0) and vs["auv2"]["init_y"] == pytest.approx(-7.0)
     with pytest.raises(FleetError, match=r"fleet\.offsets: 3 offsets for fleet\.n = 4"):
         _vehicles({"n": 4, "paths": "lines", "offsets": [[0.0, 0.0]] * 3})
 

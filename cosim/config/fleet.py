@@ -41,9 +41,11 @@ Family = Literal["helices", "lines", "circles", "lawnmower"]
 _START_X = tuple(5.0 + 0.5 * j for j in range(8))
 _START_Y = tuple(-8.0 - 2.0 * j for j in range(8))
 _START_DZ = 4.0
-# Planar families: each vehicle starts this far behind / to starboard of / below its own path's
-# point at gamma = 0 (m), heading along the path: an initial PF error of ~6 m the transient removes.
-START_BEHIND, START_STARBOARD, START_BELOW = 5.0, 3.0, 2.0
+# Planar families: each vehicle starts behind / to starboard of / below its own path's point at
+# gamma = 0 (m), heading along the path: initial PF errors of 6 to 17 m the transient removes, and
+# (the distances behind staggered, in a pattern of 4) initial coordination errors of up to 12 m.
+START_BEHIND = (5.0, 9.0, 13.0, 17.0)
+START_STARBOARD, START_BELOW = 3.0, 2.0
 # The FMU's path name of each planar family (INTERFACES A), and the keys of [fleet] each family reads.
 FMU_PATH = {"lines": "line", "circles": "circle", "lawnmower": "lawnmower"}
 _COMMON = {"n", "prefix", "paths", "first_depth", "depth_spacing", "graph", "k", "p", "seed"}
@@ -170,10 +172,11 @@ def _planar_vehicles(spec: FleetSpec, names: list[str], depths: list[float]) -> 
         if spec.turn_transition is not None:
             path["turn_transition"] = float(spec.turn_transition)
     vehicles = {}
-    for name, z0, (along, cross) in zip(names, depths, offsets):
+    for i, (name, z0, (along, cross)) in enumerate(zip(names, depths, offsets)):
         north, east, psi = _start_on_path(spec, along, cross)
-        start = {"init_x": north - START_BEHIND * math.cos(psi) - START_STARBOARD * math.sin(psi),
-                 "init_y": east - START_BEHIND * math.sin(psi) + START_STARBOARD * math.cos(psi),
+        behind = START_BEHIND[i % len(START_BEHIND)]
+        start = {"init_x": north - behind * math.cos(psi) - START_STARBOARD * math.sin(psi),
+                 "init_y": east - behind * math.sin(psi) + START_STARBOARD * math.cos(psi),
                  "init_z": z0 + START_BELOW, "init_yaw": math.atan2(math.sin(psi), math.cos(psi))}
         vehicles[name] = {**path, "z0": z0, "offset_along": along, "offset_cross": cross, **start}
     return vehicles
