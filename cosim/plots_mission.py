@@ -100,7 +100,6 @@ def _cross_track(plt, cols: Columns, vehicles: Sequence[str], transient: float, 
     ax1.legend(fontsize="small")
     ax2.set_xlabel("leg (path_leg: lawnmower leg or turn, spline segment)")
     ax2.set_ylabel(f"max |cross-track| after {transient:g} s [m]")
-    ax2.set_yscale("log")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
