@@ -24,7 +24,7 @@ from .config.errors import ConfigError, ScenarioError, did_you_mean, nearest
 from .config.network import Network
 from .config.network_plan import build_plan
 from .config.mapping import MappingTable
-from .config.mission import MISSION_OUTPUTS, mission_used
+from .config.mission import FOLLOWER_MISSION_OUTPUTS, MISSION_OUTPUTS, mission_used
 from .config.params import check_params
 from .config.scenario import SECTIONS, SPLIT_KEYS, ScenarioFile, Vehicle, apply_overrides, read_scenario
 from .engine.grid import GridError, StepGrid
@@ -314,4 +314,4 @@ def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_
         m = sv.mapping[contract]
         scale, offset = m.inverse()
         connections.append(Connection(name, contract, dyn, m.variable, scale, offset))
-    record += [(name, var) for var in SPLIT_RECORD + tuple(v for v in MISSION_OUTPUTS if v in scn.record)]
+    record += [(name, var) for var in SPLIT_RECORD + tuple(v for v in FOLLOWER_MISSION_OUTPUTS if v in scn.record)]

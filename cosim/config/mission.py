@@ -59,6 +59,8 @@ CURRENT_PARAMS = {"speed": "current_speed", "direction": "current_direction", "s
 NAV_PARAMS = {"fix_period": "nav_fix_period", "fix_sigma": "nav_fix_sigma", "seed": "nav_seed"}
 # FMU outputs of the missions, recorded when a scenario uses a mission feature (mission_used).
 MISSION_OUTPUTS = ("x_nav", "y_nav", "z_nav", "cross_track", "path_leg", "current_n", "current_e")
+# Those of the path follower of a split vehicle (the current is the dynamics FMU's business).
+FOLLOWER_MISSION_OUTPUTS = MISSION_OUTPUTS[:5]
 _PATH_KEYS = ("path_", "circle_", "leg_", "n_legs", "turn_", "first_turn", "offset_")
 
 
