@@ -173,3 +173,19 @@ def test_a_bad_mission_table_names_the_file_and_key(tmp_path):
     path.write_text(SURVEY)
     with pytest.raises(ScenarioError, match=r"survey\.toml: navigation\.fix_sigma"):
         read_scenario(path, ["navigation.fix_sigma=-1.0"])
+
+
+# The surveys give their turn radius, so it caps the formation's width (a 10-vehicle survey: leave
+# leg_spacing and turn_radius to their defaults, which grow with n); the others take any n.
+@pytest.mark.parametrize("name, sizes", [("survey-lawnmower", (3, 6)), ("survey-c-vehicle", (3, 4)),
+                                         ("parallel-lines", (3, 10, 30)), ("nested-circles", (3, 9))])
+def test_fleet_n_is_a_sweep_axis_of_every_mission_scenario(name, sizes):
+    """`cpf sweep` checks every case with check_scenario before running any."""
+    from cosim.scenario import check_scenario
+    from tests.conftest import ROOT
+    for n in sizes:
+        cfg = check_scenario(ROOT / "scenarios" / f"{name}.toml", [f"fleet.n={n}"])
+        assert len(cfg.vehicles) == n and len(cfg.network.topology) >= n - 1
+    if name != "parallel-lines":   # turns and circles: the innermost radius would be <= 0
+        with pytest.raises(ScenarioError, match=r"fleet\.(turn_radius|radius)"):
+            check_scenario(ROOT / "scenarios" / f"{name}.toml", [f"fleet.n={sizes[-1] + 2}"])
