@@ -60,7 +60,8 @@ def test_the_pf_error_ball_grows_with_the_current_speed(cpf, tmp_path):
 
 
 def _survey_with_nav(cpf, tmp_path, name: str, *sets: str):
-    run = cpf("run", "scenarios/survey-lawnmower.toml", *SHORT_SURVEY, "--set", "run.stop_time=300.0",
+    # 300 s on the first leg (200 m), in still water: dead reckoning is exact between the fixes
+    run = cpf("run", "scenarios/survey-lawnmower.toml", "--set", "run.stop_time=300.0",
               "--set", "current.speed=0.0", *sets, "--no-plots", out=tmp_path / name)
     assert run.returncode == 0, run.stderr
     return run
@@ -87,7 +88,7 @@ def test_noisy_navigation_is_seeded_and_changes_the_errors_by_what_the_noise_exp
     assert clean < 0.05 and 0.3 * sigma < noisy < 4 * sigma
     r, e = a.results(), exact.results()
     ct = r["auv1.cross_track"][r["time"] >= 200.0]
-    assert 0.1 * sigma < np.sqrt(np.mean(ct ** 2)) < sigma * math.sqrt(2)   # filtered by the closed loop
+    assert 0.2 * sigma < np.sqrt(np.mean(ct ** 2)) < sigma   # the per-axis noise, filtered by the closed loop
     assert np.allclose(r["auv1.x_nav"], r["auv1.x"], atol=5 * sigma) and not np.allclose(r["auv1.x_nav"], r["auv1.x"])
     assert np.array_equal(e["auv1.x_nav"], e["auv1.x"])
 
