@@ -42,18 +42,25 @@ def test_the_formation_holds_on_a_lawnmower_survey(survey):
     assert np.allclose(r["auv1.current_e"], 0.2) and np.allclose(r["auv1.current_n"], 0.0, atol=1e-12)
 
 
-def _cross_track_after(cpf, tmp_path, speed: float) -> float:
+def _cross_track_after(cpf, tmp_path, speed: float, *more: str) -> float:
     run = cpf("run", "scenarios/parallel-lines.toml", "--set", "fleet.n=2", "--set", "run.stop_time=300.0",
               "--set", "run.transient=150.0", "--set", "current.speed=" + repr(speed),
-              "--set", "current.direction=2.356194490192345", "--no-plots", out=tmp_path / f"c{speed}")
+              "--set", "current.direction=2.356194490192345", "--no-plots", *more, out=tmp_path / f"c{speed}")
     assert run.returncode == 0, run.stderr
+    if more:   # --animate: the run folder's animation.gif, its 3001 rows decimated to at most 200 frames
+        from PIL import Image
+
+        from cosim.animate import kept_rows
+        with Image.open(run.out / "animation.gif") as gif:
+            assert gif.n_frames == len(kept_rows(3001, math.ceil(3000 / 199))) == 189
     return max(run.summary["mission"]["max_cross_track_after_transient"].values())
 
 
 def test_the_pf_error_ball_grows_with_the_current_speed(cpf, tmp_path):
     """A current across the lines (they head north-east, the water flows south-east): the controller
     does not know it, and the PF error settles to a ball that grows with the current's speed."""
-    balls = [_cross_track_after(cpf, tmp_path, c) for c in (0.0, 0.1, 0.2)]
+    balls = [_cross_track_after(cpf, tmp_path, 0.0, "--animate")] + [_cross_track_after(cpf, tmp_path, c)
+                                                                     for c in (0.1, 0.2)]
     assert balls[0] < 1e-6                         # still water: on the line
     assert 0.1 < balls[1] < balls[2] < 10.0        # bounded, and growing with the current
     assert balls[2] / balls[1] == pytest.approx(2.0, rel=0.25)   # about linear (ISS: a gain)
