@@ -323,7 +323,8 @@ def _add_sweep_parser(sub) -> None:
 
 
 def _add_plot_parser(sub) -> None:
-    pl = sub.add_parser("plot", help="draw trajectories.png and coordination.png of a run folder")
+    pl = sub.add_parser("plot", help="draw trajectories.png and coordination.png of a run folder (and, for a "
+                        "mission run, cross_track.png, formation.png, navigation.png)")
     pl.add_argument("out_dir")
     pl.set_defaults(fn=_cmd_plot)
 
