@@ -127,11 +127,7 @@ class AuvSetup:
     internal_step: float
     current: env_.CurrentSpec = env_.CurrentSpec()
     nav: env_.NavSpec = env_.NavSpec()
-
-    @property
-    def mission(self) -> bool:
-        """Current or navigation on: y carries the MISSION slots."""
-        return self.current.active or self.nav.active
+    mission: bool = False  # current or navigation on: y carries the MISSION slots (a field: read every step)
 
 
 def mission_start(y: np.ndarray, current: env_.CurrentSpec, nav: env_.NavSpec) -> np.ndarray:
@@ -191,9 +187,10 @@ def auv_setup(values: Mapping[str, object]) -> AuvSetup:
     y[I_GAMMA] = closest_gamma(y[0:3], pp) if v["init_gamma_closest"] else float(v["init_gamma"])
     y[I_ETA] = float(v["init_eta"]) if pf_type == PF_TYPE_I else 0.0
     current, nav = env_.current_spec(v), env_.nav_spec(v)
-    if current.active or nav.active:
+    mission = current.active or nav.active
+    if mission:
         y = mission_start(y, current, nav)
-    return AuvSetup(y, vp, pp, cp, pf_type, internal_step, current, nav)
+    return AuvSetup(y, vp, pp, cp, pf_type, internal_step, current, nav, mission)
 
 
 # The AUV's outputs, in order (name, doc [unit]); `outputs` returns values in this order.
@@ -250,12 +247,15 @@ def advance(y: np.ndarray, v_r: float, step_size: float, setup: AuvSetup) -> tup
     state and its outputs, as step() then outputs() but with one kernel call (two with the
     mission slots: the outputs at t_k + h see the new current and estimate)."""
     n, dt = sub_steps(step_size, setup.internal_step)
+    if JIT_ENABLED and not setup.mission:  # the paper's case: one kernel call, nothing else
+        from .kernels import closed_loop_advance
+        y, out = closed_loop_advance(y, float(v_r), dt, n, setup.pf_type, setup.vehicle, setup.vehicle,
+                                     setup.path, setup.control, ENV_ZERO)
+        return y, out.tolist()
     args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, env_of(y))
     if JIT_ENABLED:
         from .kernels import closed_loop_advance
         y_new, out = closed_loop_advance(y[0:N_CLOSED], float(v_r), dt, n, *args)
-        if not setup.mission:
-            return y_new, out.tolist()
     else:
         y_new = closed_loop_step_py(y[0:N_CLOSED], v_r, dt, n, *args)
         if not setup.mission:
