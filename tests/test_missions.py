@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-# A short survey: 2 legs of 100 m and one turn (~300 m of reference path at 0.5 m/s).
+# A short survey: 2 legs of 100 m and one turn (~300 m of reference path at 0.48 m/s).
 SHORT_SURVEY = ("--set", "fleet.leg_length=100.0", "--set", "fleet.n_legs=2", "--set", "run.stop_time=600.0")
 # The bound on the cross-track error after the transient (200 s) on the survey in a 0.2 m/s cross
 # current with 0.5 m fixes at 1 Hz: the current alone holds each vehicle ~1.4 m downstream of its
@@ -67,8 +67,8 @@ def test_the_pf_error_ball_grows_with_the_current_speed(cpf, tmp_path):
 
 
 def _survey_with_nav(cpf, tmp_path, name: str, *sets: str):
-    # 300 s on the first leg (200 m), in still water: dead reckoning is exact between the fixes
-    run = cpf("run", "scenarios/survey-lawnmower.toml", "--set", "run.stop_time=300.0",
+    # 300 s on the first leg (made 300 m long), in still water: dead reckoning is exact between the fixes
+    run = cpf("run", "scenarios/survey-lawnmower.toml", "--set", "run.stop_time=300.0", "--set", "fleet.leg_length=300.0",
               "--set", "current.speed=0.0", *sets, "--no-plots", out=tmp_path / name)
     assert run.returncode == 0, run.stderr
     return run

@@ -35,6 +35,13 @@ def test_parallel_lines_are_a_line_abreast_formation_centred_on_the_reference_li
         assert v["init_yaw"] == pytest.approx(heading) and v["init_z"] == v["z0"] + 2.0 == 12.0
 
 
+def test_planar_fleets_start_moving_at_the_formation_speed():
+    vs = expand_fleet({"fleet": {"n": 2, "paths": "lines"}, "coordination": {"v_L": 0.8}})["vehicles"]
+    assert [v["init_u"] for v in vs.values()] == [0.8, 0.8]
+    assert "init_u" not in _vehicles({"n": 2, "paths": "lines"})["auv1"]   # no speed given: at rest
+    assert "init_u" not in expand_fleet({"fleet": {"n": 2}, "coordination": {"v_L": 0.5}})["vehicles"]["auv1"]
+
+
 def test_nested_circles_are_concentric_and_start_near_their_own_circle():
     vs = _vehicles({"n": 3, "paths": "circles", "radius": 40.0, "spacing": 10.0, "direction": 1, "heading": 0.0})
     radii = []

@@ -159,7 +159,8 @@ def _start_on_path(spec: FleetSpec, along: float, cross: float) -> tuple[float, 
     return north - cross * math.sin(tangent), east + cross * math.cos(tangent), tangent
 
 
-def _planar_vehicles(spec: FleetSpec, names: list[str], depths: list[float]) -> dict[str, dict[str, Any]]:
+def _planar_vehicles(spec: FleetSpec, names: list[str], depths: list[float],
+                     speed: float | None) -> dict[str, dict[str, Any]]:
     offsets = formation_offsets(spec)
     path: dict[str, Any] = {"path": FMU_PATH[spec.paths], "path_x0": float(spec.x0), "path_y0": float(spec.y0),
                             "path_heading": float(spec.heading)}
@@ -178,6 +179,8 @@ def _planar_vehicles(spec: FleetSpec, names: list[str], depths: list[float]) -> 
         start = {"init_x": north - behind * math.cos(psi) - START_STARBOARD * math.sin(psi),
                  "init_y": east - behind * math.sin(psi) + START_STARBOARD * math.cos(psi),
                  "init_z": z0 + START_BELOW, "init_yaw": math.atan2(math.sin(psi), math.cos(psi))}
+        if speed is not None:   # moving at the formation's speed: started at rest the unsaturated law
+            start["init_u"] = speed   # commands forces the RK4 sub-step cannot follow (docs/paths.md)
         vehicles[name] = {**path, "z0": z0, "offset_along": along, "offset_cross": cross, **start}
     return vehicles
 
@@ -203,14 +206,15 @@ def _spec(fleet: Any) -> FleetSpec:
     return spec
 
 
-def fleet_vehicles(spec: FleetSpec, names: list[str]) -> dict[str, dict[str, Any]]:
-    """Every vehicle's FMU parameters: its path (depth, offsets) and its start."""
+def fleet_vehicles(spec: FleetSpec, names: list[str], speed: float | None = None) -> dict[str, dict[str, Any]]:
+    """Every vehicle's FMU parameters: its path (depth, offsets) and its start (planar families: moving
+    along the path at `speed`, m/s, the formation's v_L, when given)."""
     planar = spec.paths != "helices"
     first = spec.first_depth if spec.first_depth is not None else (10.0 if planar else -12.0)
     step = spec.depth_spacing if spec.depth_spacing is not None else (0.0 if planar else 3.0)
     depths = [float(first + step * i) for i in range(spec.n)]
     if planar:
-        return _planar_vehicles(spec, names, depths)
+        return _planar_vehicles(spec, names, depths, speed)
     vehicles = {}
     for i, (name, z0) in enumerate(zip(names, depths)):
         j = i % len(_START_X)
@@ -253,7 +257,9 @@ def expand_fleet(raw: dict) -> dict:
     network = dict(raw.get("network", {}))
     if "topology" in network:
         raise FleetError("network.topology", "the [fleet] section makes the graph (fleet.graph); give one or the other")
-    generated = fleet_vehicles(spec, names)
+    v_L = raw.get("coordination", {}).get("v_L") if isinstance(raw.get("coordination"), dict) else None
+    speed = float(v_L) if isinstance(v_L, (int, float)) and not isinstance(v_L, bool) and math.isfinite(v_L) else None
+    generated = fleet_vehicles(spec, names, speed)
     vehicles = {name: _merge(generated[name], given.get(name, {})) for name in names}
     edges = graph_edges(spec.graph, spec.n, k=spec.k, p=float(spec.p), seed=spec.seed)
     network["topology"] = [[names[a], names[b]] for a, b in edges]
