@@ -91,7 +91,11 @@ def plot_run(out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     cols, meta = _load(out_dir)
     vehicles = _vehicles(cols, meta)
-    paths = [_trajectories(plt, cols, meta, vehicles, out_dir / "trajectories.png"),
-             _coordination(plt, cols, meta, vehicles, out_dir / "coordination.png")]
+    from .plots_mission import has_mission, mission_plots, run_transient
     from .plots_network import plot_network   # network.png when network.csv has the channel's columns
+    if has_mission(cols, vehicles):   # any path family, currents, navigation (cosim/plots_mission.py)
+        paths = mission_plots(plt, cols, meta, vehicles, out_dir, run_transient(out_dir))
+    else:
+        paths = [_trajectories(plt, cols, meta, vehicles, out_dir / "trajectories.png")]
+    paths.append(_coordination(plt, cols, meta, vehicles, out_dir / "coordination.png"))
     return paths + [p for p in (plot_network(out_dir, title=meta.get("title")),) if p is not None]
