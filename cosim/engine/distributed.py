@@ -32,6 +32,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import math
 import os
 import queue
 import struct
@@ -317,6 +318,8 @@ class DistributedMaster:
         self.last_exchanged = -1
         self._stop_requested = False
         self._alive: set[str] = set()
+        self._left: set[str] = set()              # nodes whose leaving report (their drops) arrived
+        self._gone_at: dict[str, float] = {}      # monotonic time a node's token dropped
         self._closing = self._closed = False
         self._running = False   # in the stepping loop, which handles a node's vanishing itself
         self._procs: list[subprocess.Popen] = []
@@ -379,12 +382,14 @@ class DistributedMaster:
         if kind == "alive":
             self._alive.add(name)
         elif kind == "left":   # what the node dropped, reported as it stops
+            self._left.add(name)
             try:
                 self.intrusions.merge(json.loads(payload)["keys"])
             except (ValueError, KeyError, TypeError):
                 pass
         elif kind == "gone":
             self._alive.discard(name)
+            self._gone_at.setdefault(name, time.monotonic())
             if name in self._links and not self._closing and not self._running:
                 raise self._gone(name)
         return kind, name, payload
@@ -524,7 +529,14 @@ class DistributedMaster:
         if progress is not None and k % 100 == 0:
             progress.update(min(100, self.n_steps - progress.n))
 
-    def close(self, grace: float = 2.0) -> None:
+    def _still_leaving(self) -> bool:
+        """Some node has neither sent its leaving report nor been gone for GONE_GRACE_S (Zenoh may
+        deliver the drop of its token before the report, which counts what it dropped)."""
+        now = time.monotonic()
+        return any(n not in self._left and (n in self._alive or now - self._gone_at.get(n, -math.inf) < GONE_GRACE_S)
+                   for n in self._links)
+
+    def close(self, grace: float = 5.0) -> None:
         """Stop every node, give them `grace` s to leave (their tokens drop), undeclare, close
         the emulator and reap the nodes started here; idempotent."""
         if self._closed:
@@ -537,7 +549,7 @@ class DistributedMaster:
                 except Exception:
                     pass
             deadline = time.monotonic() + grace
-            while self._alive & set(self._links) and time.monotonic() < deadline:
+            while self._still_leaving() and time.monotonic() < deadline:
                 self._event(0.01)
             for link in self._links.values():
                 link.close()
