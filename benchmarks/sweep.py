@@ -69,6 +69,7 @@ def part1(build_dir: Path, cases: int, stop_time: float, workers: int) -> None:
             assert result.status == "completed", result.error
         sequential = time.perf_counter() - started
         steady = _on_cluster(payloads, workers)
+        pool = _on_plain_processes(payloads, workers)
         started = time.perf_counter()
         _cpf(build_dir, "sweep", str(spec), "--out", str(folder / "out"), "--workers", str(workers), "--no-progress")
         cluster = time.perf_counter() - started
@@ -77,8 +78,13 @@ def part1(build_dir: Path, cases: int, stop_time: float, workers: int) -> None:
     print(f"  {workers}-worker LocalCluster, warm:     {steady:7.2f} s  ({60 * cases / steady:6.1f} cases/min)")
     print(f"  cpf sweep end to end:           {cluster:7.2f} s  ({60 * cases / cluster:6.1f} cases/min: cluster "
           "start-up, worker imports and first FMU loads included)")
+    print(f"  {workers} plain processes, warm:        {pool:7.2f} s  ({60 * cases / pool:6.1f} cases/min: no Dask, "
+          "the same case function)")
+    ceiling = _cpu_ceiling(workers)
     print(f"  throughput ratio, warm cluster / one process: {sequential / steady:.2f}x (target >= 1.8 on 2 cores); "
-          f"end to end: {sequential / cluster:.2f}x")
+          f"end to end: {sequential / cluster:.2f}x; {workers} plain processes: {sequential / pool:.2f}x")
+    print(f"  the machine's own ceiling: a CPU-bound Python loop in {workers} processes runs {ceiling:.2f}x the work "
+          f"of one in the same time; the warm cluster reaches {sequential / steady / ceiling:.0%} of it")
 
 
 def _on_cluster(payloads, workers: int) -> float:
@@ -94,6 +100,64 @@ def _on_cluster(payloads, workers: int) -> float:
         wait(futures)
         elapsed = time.perf_counter() - started
         assert all(f.result().status == "completed" for f in futures)
+    return elapsed
+
+
+def _spin(n: int) -> int:
+    """CPU-bound pure Python (no memory traffic to speak of): the control for the machine's ceiling."""
+    total = 0
+    for i in range(n):
+        total += (i * i) % 7
+    return total
+
+
+def _cpu_ceiling(workers: int, n: int = 4_000_000) -> float:
+    """How many times one process's work `workers` processes do in the same time (best of 3): what any
+    scheme of `workers` worker processes can reach on this machine (2 vCPUs may share a core)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    one = min(_timed(_spin, n) for _ in range(3))
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(_spin, [1000] * workers))   # the processes are up
+        parallel = []
+        for _ in range(3):
+            started = time.perf_counter()
+            list(pool.map(_spin, [n] * workers))
+            parallel.append(time.perf_counter() - started)
+    return workers * one / min(parallel)
+
+
+def _timed(fn, *args) -> float:
+    started = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - started
+
+
+def _pid(wait: float) -> int:
+    time.sleep(wait)
+    return os.getpid()
+
+
+def _warm_worker(payload) -> None:
+    from cosim.sweep.worker import _guard_process_exit, run_case
+    _guard_process_exit()   # pythonfmu 0.7.0's exit (cosim/exit.py)
+    run_case(payload)
+
+
+def _on_plain_processes(payloads, workers: int) -> float:
+    """Seconds for the cases on `workers` plain processes (no Dask) that each ran one case first."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from cosim.sweep.worker import run_case
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_warm_worker, initargs=(payloads[0],)) as pool:
+        seen: set[int] = set()
+        while len(seen) < workers:   # a task ran on every process: each has run its warm-up case
+            seen.update(pool.map(_pid, [0.05] * (2 * workers)))
+        started = time.perf_counter()
+        results = list(pool.map(run_case, payloads))
+        elapsed = time.perf_counter() - started
+    assert all(r.status == "completed" for r in results)
     return elapsed
 
 
