@@ -193,28 +193,35 @@ class Emulator:
             pause(polls)
             polls += 1
 
+    def _opened(self, sample, sizes: frozenset[int]):
+        """(key, route, payload) of a tx sample of the run with a right tag and size, else None
+        (the sample dropped and counted)."""
+        key = str(sample.key_expr)
+        route = self._routes.get(key)
+        if route is None:
+            self.intrusions.drop(key, "no sender of the run publishes there")
+            return None
+        payload = route[5](sample.payload.to_bytes())
+        if payload is None or len(payload) not in sizes:
+            self.intrusions.drop(key, "missing or wrong tag")
+            return None
+        return key, route, payload
+
     def _drain(self) -> None:
         if self._engine is not None:
             self._drain_channel()
             return
         recv = self._tx_sub.try_recv
-        routes = self._routes
         last = self._last
         complete = self._complete
         held = self._held
         unpack, pack, record = TX.unpack, RX.pack, MessageRecord
         got = False
+        opened = self._opened
         while (sample := recv()) is not None:
-            key = str(sample.key_expr)
-            route = routes.get(key)
-            if route is None:
-                self.intrusions.drop(key, "no sender of the run publishes there")
+            if (found := opened(sample, _TX_SIZES)) is None:
                 continue
-            src, index, send, every, outs, open_ = route
-            payload = open_(sample.payload.to_bytes())
-            if payload is None or len(payload) != TX.size:
-                self.intrusions.drop(key, "missing or wrong tag")
-                continue
+            key, (src, index, send, every, outs, _), payload = found
             send_step, value = unpack(payload)
             if send_step <= last[src]:  # signed, so a copy of a message already relayed
                 self.intrusions.drop(key, f"step {send_step} again after step {last[src]} (a replay)")
@@ -248,19 +255,14 @@ class Emulator:
     def _drain_channel(self) -> None:
         """The acoustic channel's drain: every sender reports every step (value and position)."""
         recv, engine = self._tx_sub.try_recv, self._engine
-        routes, last, complete = self._routes, self._last, self._complete
+        last, complete = self._last, self._complete
         got = False
+        opened = self._opened
         while (sample := recv()) is not None:
-            key = str(sample.key_expr)
-            route = routes.get(key)
-            if route is None:
-                self.intrusions.drop(key, "no sender of the run publishes there")
+            if (found := opened(sample, _TXP_SIZES)) is None:
                 continue
-            src, open_ = route[0], route[5]
-            payload = open_(sample.payload.to_bytes())
-            if payload is None or len(payload) not in (TX.size, TXP.size):
-                self.intrusions.drop(key, "missing or wrong tag")
-                continue
+            key, route, payload = found
+            src = route[0]
             if len(payload) != TXP.size:
                 raise NetworkProtocolError(f"emulator: sender {src!r} sent no position; the acoustic channel "
                                            "needs every node's position every step")
@@ -338,5 +340,7 @@ class Emulator:
             self._entities.close()
 
 
+_TX_SIZES = frozenset((TX.size,))
+_TXP_SIZES = frozenset((TX.size, TXP.size))   # a plain TX is refused with its own message
 _record_order = operator.itemgetter(0, 1)  # (send step, sender index) of a held record
 _send_step_of = operator.itemgetter(0)
