@@ -72,7 +72,7 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         setup = self._setup
         if not cl.JIT_ENABLED or setup.mission:  # current or navigation: their slots too
             return lambda y, v_r: cl.advance(y, v_r, step_size, setup)
-        closed_loop_advance = physics.kernels.closed_loop_advance
+        closed_loop_advance = cl.compiled_kernels().closed_loop_advance   # C or numba
         n, dt = cl.sub_steps(step_size, setup.internal_step)
         args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, cl.ENV_ZERO)
 

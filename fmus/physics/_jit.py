@@ -1,8 +1,10 @@
-"""Optional numba compilation of the physics kernels (fmus/physics/kernels.py).
+"""The choice of compiled kernels, and optional numba compilation of fmus/physics/kernels.py.
 
-The physics runs without numba (the readable modules, slower); CPF_NO_JIT=1 forces that
-path, e.g. to debug or to compare.  Importing this module does not import numba: `jit`
-does, when kernels.py is first imported.
+The physics runs compiled kernels, C (ckernels.py) or numba (kernels.py), behind the readable
+modules, or the readable modules alone (slower): CPF_KERNELS = c | numba | python chooses
+(jit_cache.kernels_backend; CPF_NO_JIT=1 still means python).  Importing this module imports
+neither numba nor the C library: `jit` imports numba when kernels.py is first imported, and
+compiled_kernels() loads the backend's module on first use.
 
 Compiled code is cached on disk in one folder per user and source version (jit_cache.py),
 shared by the source tree and every FMU's bundled copy, wherever it was extracted.  numba
@@ -15,12 +17,37 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, TypeVar
 
-from .jit_cache import HERE, cache_dir, jit_enabled, source_stamp
+import sys
+from types import ModuleType
+
+from .jit_cache import HERE, cache_dir, jit_enabled, kernels_backend, source_stamp
 
 F = TypeVar("F", bound=Callable)
 
-JIT_ENABLED = jit_enabled()
+BACKEND = kernels_backend()       # the kernels the physics runs: "c", "numba" or "python"
+JIT_ENABLED = BACKEND != "python"  # compiled kernels (C or numba) behind the readable functions
+NUMBA_ENABLED = jit_enabled()     # kernels.py compiles with numba when it is imported
 _installed = False
+_compiled: ModuleType | None = None
+
+
+def compiled_kernels() -> ModuleType:
+    """The module of the compiled entry points in use: ckernels (C) or kernels (numba).  The C
+    one compiles its library on first use if the cache lacks it; when it cannot (no compiler,
+    a failed compile), the numba kernels run instead, and one line on stderr says why."""
+    global _compiled
+    if _compiled is None:
+        if BACKEND == "c":
+            try:
+                from . import ckernels as module
+            except (RuntimeError, OSError) as exc:
+                print(f"cpf: the C kernels are unavailable ({str(exc).splitlines()[0]}); running the numba "
+                      f"kernels instead (CPF_KERNELS=numba skips the C attempt)", file=sys.stderr, flush=True)
+                from . import kernels as module
+        else:
+            from . import kernels as module
+        _compiled = module
+    return _compiled
 
 
 def _install_locator() -> None:
@@ -62,7 +89,7 @@ def _install_locator() -> None:
 
 def jit(fn: F) -> F:
     """Compile `fn` with numba when enabled (cached, see above), else return it unchanged."""
-    if not JIT_ENABLED:
+    if not NUMBA_ENABLED:
         return fn
     _install_locator()
     from numba import njit

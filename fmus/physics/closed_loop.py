@@ -12,9 +12,9 @@ numbers (MISSION slots: t, step, current speed and direction, the navigation est
 next fix), advanced at the communication points by `advance`; the kernels see y[0:15].
 
 closed_loop_rhs / closed_loop_step_py / outputs_py state the physics (NumPy, readable, the
-reference); closed_loop_step, outputs, step and advance run the compiled kernels of
-kernels.py when numba is on (the same numbers to round-off, tests/test_kernels.py) and the
-readable functions otherwise (CPF_NO_JIT=1).
+reference); closed_loop_step, outputs, step and advance run the compiled kernels (C,
+ckernels.py, or numba, kernels.py: _jit.compiled_kernels) when they are on (the same numbers
+to round-off, tests/test_kernels.py) and the readable functions otherwise (CPF_KERNELS=python).
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ._jit import JIT_ENABLED
+from ._jit import JIT_ENABLED, compiled_kernels
 from . import environment as env_
 from .params import (CKETA, CONTROL_PARAMS, DEFAULT_START, PATH_CHOICES, PATH_PARAMS, VEHICLE_PARAMS, control_array,
                      path_array, vehicle_array)
@@ -81,9 +81,9 @@ def closed_loop_step_py(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, 
 
 
 def closed_loop_step(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, env=ENV_ZERO):
-    """closed_loop_step_py, compiled when numba is on."""
+    """closed_loop_step_py, compiled when the compiled kernels are on."""
     if JIT_ENABLED:
-        from .kernels import closed_loop_advance
+        closed_loop_advance = compiled_kernels().closed_loop_advance
         return closed_loop_advance(y, float(v_r), float(dt), int(n_sub), int(pf_type), vp_plant, vp_model,
                                    pp, cp, env)[0]
     return closed_loop_step_py(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, env)
@@ -234,9 +234,9 @@ def outputs_py(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
 
 
 def outputs(y: np.ndarray, v_r: float, setup: AuvSetup) -> list[float]:
-    """outputs_py, compiled when numba is on."""
+    """outputs_py, compiled when the compiled kernels are on."""
     if JIT_ENABLED:
-        from .kernels import closed_loop_outputs
+        closed_loop_outputs = compiled_kernels().closed_loop_outputs
         return closed_loop_outputs(y[0:N_CLOSED], float(v_r), setup.vehicle, setup.path, setup.control,
                                    env_of(y)).tolist()
     return outputs_py(y, v_r, setup)
@@ -248,13 +248,13 @@ def advance(y: np.ndarray, v_r: float, step_size: float, setup: AuvSetup) -> tup
     mission slots: the outputs at t_k + h see the new current and estimate)."""
     n, dt = sub_steps(step_size, setup.internal_step)
     if JIT_ENABLED and not setup.mission:  # the paper's case: one kernel call, nothing else
-        from .kernels import closed_loop_advance
+        closed_loop_advance = compiled_kernels().closed_loop_advance
         y, out = closed_loop_advance(y, float(v_r), dt, n, setup.pf_type, setup.vehicle, setup.vehicle,
                                      setup.path, setup.control, ENV_ZERO)
         return y, out.tolist()
     args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, env_of(y))
     if JIT_ENABLED:
-        from .kernels import closed_loop_advance
+        closed_loop_advance = compiled_kernels().closed_loop_advance
         y_new, out = closed_loop_advance(y[0:N_CLOSED], float(v_r), dt, n, *args)
     else:
         y_new = closed_loop_step_py(y[0:N_CLOSED], v_r, dt, n, *args)

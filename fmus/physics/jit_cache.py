@@ -1,4 +1,7 @@
-"""Where the compiled physics lives, without importing numba.
+"""Which kernels the physics runs, and where numba's compiled code lives, without importing numba.
+
+The backend (kernels_backend): C (ckernels.c via ckernels.py, cached by cbuild.py), numba
+(kernels.py, cached here) or the readable Python; CPF_KERNELS = c | numba | python chooses.
 
 One folder per user and physics source version, independent of where the package sits:
 the source tree, and every FMU's bundled copy (`cpf_physics`, extracted anywhere), hash to
@@ -29,11 +32,42 @@ ENTRY_POINTS = ("closed_loop_advance", "closed_loop_outputs", "vehicle_advance",
                 "target_advance", "true_errors")
 
 
+KERNELS_ENV = "CPF_KERNELS"
+BACKENDS = ("c", "numba", "python")
+
+
+def _no_jit() -> bool:
+    return os.environ.get("CPF_NO_JIT", "") in ("1", "true", "yes")
+
+
 def jit_enabled() -> bool:
-    """numba is installed and CPF_NO_JIT is not set (checked without importing numba)."""
-    if os.environ.get("CPF_NO_JIT", "") in ("1", "true", "yes"):
+    """kernels.py compiles with numba when imported: numba is installed and neither CPF_NO_JIT
+    nor CPF_KERNELS=python says otherwise (checked without importing numba)."""
+    if os.environ.get(KERNELS_ENV, "").strip().lower() == "python":
+        return False
+    if _no_jit() and not os.environ.get(KERNELS_ENV, "").strip():
         return False
     return importlib.util.find_spec("numba") is not None
+
+
+def kernels_backend() -> str:
+    """The kernels the physics runs: $CPF_KERNELS (c, numba or python) when set; else python
+    with CPF_NO_JIT=1; else c when a C compiler is on hand (cc/gcc on PATH or $CC) or the C
+    library is already cached (measured: the same step cost as numba, and a first compile of
+    well under a second against ~11 s of CPU; README, Performance); else numba if installed."""
+    choice = os.environ.get(KERNELS_ENV, "").strip().lower()
+    if choice:
+        if choice not in BACKENDS:
+            raise ValueError(f"{KERNELS_ENV}: expected one of {', '.join(BACKENDS)}, got {choice!r}")
+        if choice == "numba" and importlib.util.find_spec("numba") is None:
+            return "python"
+        return choice
+    if _no_jit():
+        return "python"
+    from . import cbuild
+    if cbuild.compiler() is not None or cbuild.library_path().exists():
+        return "c"
+    return "numba" if importlib.util.find_spec("numba") is not None else "python"
 
 
 def source_stamp(package_dir: Path = HERE) -> str:
@@ -59,7 +93,7 @@ def cache_dir(package_dir: Path = HERE, package: str = FMU_PACKAGE) -> Path:
 
 
 def is_warm(package_dir: Path = HERE, package: str = FMU_PACKAGE) -> bool:
-    """True when running the physics in package_dir (e.g. an extracted FMU's
+    """True when running the numba kernels in package_dir (e.g. an extracted FMU's
     resources/cpf_physics) will not compile: numba is off, or every entry point has a cache
     index in the shared folder (written when it was compiled)."""
     if not jit_enabled():

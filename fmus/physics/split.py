@@ -12,7 +12,7 @@ meet at the communication points:
   with that vehicle state held.
 
 vehicle_step_py / controller_forces_py / target_advance_py state the physics (readable);
-the names without _py run the compiled kernels of kernels.py when numba is on.
+the names without _py run the compiled kernels (C or numba, _jit.compiled_kernels) when on.
 
 The composite CpfAuv instead evaluates the controller inside every RK4 stage.  Sampling the
 controller is what separates the two: O(h) in the trajectories, and unstable once h passes
@@ -25,7 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ._jit import JIT_ENABLED
+from ._jit import JIT_ENABLED, compiled_kernels
 from .closed_loop import INITIAL_PARAMS, PF_TYPE_I, PF_TYPE_II, SETUP_DEFAULTS, sub_steps
 from .params import CKETA, VEHICLE_PARAMS, vehicle_array
 from .path import cross_track, path_leg, path_point
@@ -84,9 +84,9 @@ def vehicle_step_py(x, u1, u2, dt, n_sub, vp, current=STILL):
 
 
 def vehicle_step(x, u1, u2, dt, n_sub, vp, current=STILL):
-    """vehicle_step_py, compiled when numba is on."""
+    """vehicle_step_py, compiled when the compiled kernels are on."""
     if JIT_ENABLED:
-        from .kernels import vehicle_advance as kernel
+        kernel = compiled_kernels().vehicle_advance
         c = [float(v) for v in current]
         return kernel(x, float(u1), float(u2[0]), float(u2[1]), float(u2[2]), float(dt), int(n_sub), vp, *c)[0]
     return vehicle_step_py(x, u1, u2, dt, n_sub, vp, current)
@@ -99,7 +99,7 @@ def vehicle_advance(x: np.ndarray, forces, step_size: float, internal_step: floa
     n, dt = sub_steps(step_size, internal_step)
     f = [float(v) for v in forces]
     if JIT_ENABLED:
-        from .kernels import vehicle_advance as kernel
+        kernel = compiled_kernels().vehicle_advance
         x, out = kernel(x, f[0], f[1], f[2], f[3], dt, n, vp, float(current[0]), float(current[1]),
                         float(current[2]))
         return x, out.tolist()
@@ -127,9 +127,9 @@ def state_from_contract(values) -> np.ndarray:
 
 def controller_forces(x: np.ndarray, gamma: float, vp_model: np.ndarray, pp: np.ndarray,
                       cp: np.ndarray) -> tuple[list[float], float, list[float]]:
-    """controller_forces_py, compiled when numba is on."""
+    """controller_forces_py, compiled when the compiled kernels are on."""
     if JIT_ENABLED:
-        from .kernels import state_control
+        state_control = compiled_kernels().state_control
         v = state_control(x, float(gamma), vp_model, pp, cp).tolist()
         return v[0:4], v[4], v[5:8]
     return controller_forces_py(x, gamma, vp_model, pp, cp)
@@ -155,9 +155,9 @@ def target_rhs(gamma: float, eta: float, x: np.ndarray, v_r: float, pf_type: int
 def target_advance(gamma: float, eta: float, x: np.ndarray, v_r: float, step_size: float,
                    internal_step: float, pf_type: int, vp_model: np.ndarray, pp: np.ndarray,
                    cp: np.ndarray) -> tuple[float, float]:
-    """target_advance_py, compiled when numba is on (Type I; Type II is one addition)."""
+    """target_advance_py, compiled when the compiled kernels are on (Type I; Type II is one addition)."""
     if JIT_ENABLED and pf_type == PF_TYPE_I:
-        from .kernels import target_advance as kernel
+        kernel = compiled_kernels().target_advance
         n, dt = sub_steps(step_size, internal_step)
         return kernel(float(gamma), float(eta), x, float(v_r), dt, n, vp_model, pp, cp)
     return target_advance_py(gamma, eta, x, v_r, step_size, internal_step, pf_type, vp_model, pp, cp)
@@ -191,8 +191,8 @@ def true_errors_py(x: np.ndarray, gamma: float, pp: np.ndarray) -> list[float]:
 
 
 def true_errors(x: np.ndarray, gamma: float, pp: np.ndarray) -> list[float]:
-    """true_errors_py, compiled when numba is on."""
+    """true_errors_py, compiled when the compiled kernels are on."""
     if JIT_ENABLED:
-        from .kernels import true_errors as kernel
+        kernel = compiled_kernels().true_errors
         return kernel(x, float(gamma), pp).tolist()
     return true_errors_py(x, gamma, pp)
