@@ -1,18 +1,19 @@
-"""Physics kernel cost: compiled (numba) against the pure-Python statement of the same physics.
+"""Physics kernel cost: compiled (C and numba) against the pure-Python statement of the same physics.
 
     .venv/bin/python benchmarks/kernel.py [--before REV] [--first-run] [--json FILE]
 
 1. One communication step (h = 0.1 s, two RK4 sub-steps) of one AUV with its PF controller,
-   as CpfAuv's do_step calls it (cl.advance: new state and outputs), against the readable
-   functions CPF_NO_JIT=1 runs (closed_loop_step_py + outputs_py), timed in this process.
+   as CpfAuv's do_step calls it (cl.advance: new state and outputs), with the C kernels and
+   with numba's, against the readable functions CPF_KERNELS=python runs (closed_loop_step_py
+   + outputs_py), all timed in this process.
    Also the split FMUs' step (vehicle_advance + controller_forces, and target_advance for
    Type I).  Goal: compiled / pure Python <= 1/300.  Also a lawnmower AUV (docs/paths.md), in still
    water and with a current and noisy fixes (the mission slots advanced in Python).
 2. --before REV: the same figures for the code at git revision REV (a temporary worktree;
    its numba cache compiles there first), so before and after are timed in one run.
-3. --first-run: `cpf run` of the paper scenario with a fresh build folder and an empty
-   numba cache, then again: wall of both, their ratio (goal <= 1.5) and whether the second
-   compiled anything (new or changed files in the cache folder).
+3. --first-run: for each backend (CPF_KERNELS = c, numba), `cpf run` of the paper scenario with
+   a fresh build folder and empty C and numba caches, then again: wall of both, their ratio
+   (goal <= 1.5) and whether each compiled anything (new or changed files in a cache folder).
 """
 from __future__ import annotations
 
@@ -45,8 +46,32 @@ def per_call(fn, min_time: float = 0.5) -> float:
     return best
 
 
+def _backends() -> list[tuple[str, object]]:
+    """(name, kernels module) of each compiled backend of this tree: C and numba (one, unnamed,
+    for code before the C kernels)."""
+    from fmus.physics import _jit
+    if not hasattr(_jit, "compiled_kernels"):
+        return [("compiled", None)]
+    from fmus.physics import kernels
+    out = [("numba", kernels)]
+    try:
+        from fmus.physics import ckernels
+        out.insert(0, ("c", ckernels))
+    except (RuntimeError, OSError) as exc:
+        print(f"no C kernels: {exc}", file=sys.stderr)
+    return out
+
+
+def _use(module) -> None:
+    """Make `module` the kernels closed_loop and split call (None: the tree's own choice)."""
+    if module is not None:
+        from fmus.physics import _jit
+        _jit._compiled = module
+
+
 def kernel_figures() -> dict:
-    """Microseconds per communication step; runs in the tree on sys.path[0] (this or --before)."""
+    """Microseconds per communication step, every backend and pure Python timed in this process
+    (the tree on sys.path[0]: this one or --before's)."""
     from fmus.physics import closed_loop as cl
     from fmus.physics import split
     figures = {}
@@ -57,22 +82,25 @@ def kernel_figures() -> dict:
         s = (setup.vehicle, setup.path, setup.control)
         py_step = getattr(cl, "closed_loop_step_py", None)
         py_out = getattr(cl, "outputs_py", None)
-        if hasattr(cl, "advance"):
-            compiled = lambda: cl.advance(y, 0.5, 0.1, setup)  # noqa: E731
-        else:  # before: CpfAuv called step, then outputs
-            compiled = lambda: cl.outputs(cl.step(y, 0.5, 0.1, setup), 0.5, setup)  # noqa: E731
-        row = {"compiled_us": per_call(compiled) * 1e6}
+        x = y[0:13].copy()
+        forces = split.controller_forces(x, y[13], *s)[0]
+        row = {}
+        for name, module in _backends():
+            _use(module)
+            if hasattr(cl, "advance"):
+                compiled = lambda: cl.advance(y, 0.5, 0.1, setup)  # noqa: E731
+            else:  # before: CpfAuv called step, then outputs
+                compiled = lambda: cl.outputs(cl.step(y, 0.5, 0.1, setup), 0.5, setup)  # noqa: E731
+            row[f"{name}_us"] = per_call(compiled) * 1e6
+            if hasattr(split, "contract_outputs"):
+                def split_step():
+                    split.vehicle_advance(x, forces, 0.1, 0.05, setup.vehicle)
+                    split.controller_forces(x, y[13], *s)
+                    split.target_advance(y[13], 0.0, x, 0.5, 0.1, 0.05, setup.pf_type, *s)
+                row[f"split_{name}_us"] = per_call(split_step) * 1e6
         if py_step is not None:
             row["python_us"] = per_call(lambda: py_out(py_step(y, 0.5, dt, n, setup.pf_type, setup.vehicle,
                                                               *s), 0.5, setup), 2.0) * 1e6
-        x = y[0:13].copy()
-        forces = split.controller_forces(x, y[13], *s)[0]
-        if hasattr(split, "contract_outputs"):
-            def split_step():
-                split.vehicle_advance(x, forces, 0.1, 0.05, setup.vehicle)
-                split.controller_forces(x, y[13], *s)
-                split.target_advance(y[13], 0.0, x, 0.5, 0.1, 0.05, setup.pf_type, *s)
-            row["split_compiled_us"] = per_call(split_step) * 1e6
         if hasattr(split, "vehicle_step_py"):
             def split_py():
                 split.contract_outputs(split.vehicle_step_py(x, forces[0], x[0:3] * 0.0 + forces[1:], 0.05, 2,
@@ -100,9 +128,11 @@ def mission_figures(cl) -> dict:
         return {}
     mission = cl.auv_setup(LAWNMOWER)
     row = {}
-    for key, setup in (("compiled_us", still), ("mission_us", mission)):
-        y = cl.step(setup.y0, 0.8, 10.0, setup)
-        row[key] = per_call(lambda: cl.advance(y, 0.8, 0.1, setup)) * 1e6  # noqa: B023
+    for name, module in _backends():
+        _use(module)
+        for key, setup in ((f"{name}_us", still), (f"mission_{name}_us", mission)):
+            y = cl.step(setup.y0, 0.8, 10.0, setup)
+            row[key] = per_call(lambda: cl.advance(y, 0.8, 0.1, setup)) * 1e6  # noqa: B023
     py_step, py_out = cl.closed_loop_step_py, cl.outputs_py
     y = cl.step(still.y0, 0.8, 10.0, still)
     row["python_us"] = per_call(lambda: py_out(py_step(y, 0.8, 0.05, 2, still.pf_type, still.vehicle, still.vehicle,
@@ -125,9 +155,10 @@ def before_figures(rev: str) -> dict:
                        capture_output=True)
         try:
             jit = run_child(tree)
-            py = run_child(tree, {"CPF_NO_JIT": "1"})
-            return {label: {"compiled_us": jit[label]["compiled_us"], "python_us": py[label]["compiled_us"]}
-                    for label in jit}
+            py = run_child(tree, {"CPF_NO_JIT": "1", "CPF_KERNELS": "python"})
+            return {label: {"compiled_us": next(v for k, v in jit[label].items() if k.endswith("_us")
+                                                and not k.startswith(("split", "mission", "python"))),
+                            "python_us": py[label]["python_us"]} for label in jit}
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=True)
 
@@ -136,20 +167,45 @@ def cache_files(folder: Path) -> dict[str, float]:
     return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
 
 
-def first_run_figures() -> dict:
+def first_run_figures(backend: str) -> dict:
+    """`cpf run` of the paper twice with `backend`'s kernels, from a fresh build folder and empty
+    C and numba caches: the walls, their ratio, and whether each run wrote to a cache."""
     with tempfile.TemporaryDirectory(prefix="cpf-bench-first-") as tmp:
-        env = {**os.environ, "CPF_NUMBA_CACHE_DIR": f"{tmp}/numba"}
+        caches = [Path(tmp) / "numba", Path(tmp) / "c"]
+        env = {**os.environ, "CPF_NUMBA_CACHE_DIR": str(caches[0]), "CPF_C_CACHE_DIR": str(caches[1]),
+               "CPF_KERNELS": backend}
         walls, compiled = [], []
         for i in range(2):
-            before = cache_files(Path(tmp) / "numba")
+            before = [cache_files(c) for c in caches]
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "cosim.cli", "--build-dir", f"{tmp}/build", "run",
                             "scenarios/paper-fig5.toml", "--out", f"{tmp}/out{i}", "--no-plots", "--no-progress"],
                            cwd=ROOT, env=env, check=True, capture_output=True)
             walls.append(time.perf_counter() - t0)
-            compiled.append(cache_files(Path(tmp) / "numba") != before)
+            compiled.append([cache_files(c) for c in caches] != before)
     return {"first_s": walls[0], "warm_s": walls[1], "ratio": walls[0] / walls[1],
             "first_compiled": compiled[0], "second_compiled": compiled[1]}
+
+
+def report(figures: dict) -> None:
+    for when in ("before", "after"):
+        for label, row in figures.get(when, {}).items():
+            names = [k[:-3] for k in row if k.endswith("_us") and not k.startswith(("split", "mission", "python"))]
+            for name in names:
+                print(f"{when:6s} {label:9s} AUV step: {name:8s} {row[f'{name}_us']:8.1f} us, pure Python "
+                      f"{row['python_us']:8.1f} us: 1/{row['python_us'] / row[f'{name}_us']:.0f} (goal 1/300)")
+                if f"mission_{name}_us" in row:
+                    print(f"{'':6s} {label:9s} with a current and noisy fixes: {name:8s} "
+                          f"{row[f'mission_{name}_us']:8.1f} us")
+                if f"split_{name}_us" in row and "split_python_us" in row:
+                    print(f"{'':6s} {label:9s} split step: {name:8s} {row[f'split_{name}_us']:6.1f} us, pure Python "
+                          f"{row['split_python_us']:8.1f} us: 1/{row['split_python_us'] / row[f'split_{name}_us']:.0f}")
+            if "c_us" in row and "numba_us" in row:
+                print(f"{'':6s} {label:9s} numba / C per step: {row['numba_us'] / row['c_us']:.2f}"
+                      + (f", split {row['split_numba_us'] / row['split_c_us']:.2f}" if "split_c_us" in row else ""))
+    for backend, f in figures.get("first_run", {}).items():
+        print(f"first run ({backend}): {f['first_s']:.1f} s (compiled: {f['first_compiled']}), warm run "
+              f"{f['warm_s']:.1f} s (compiled: {f['second_compiled']}): ratio {f['ratio']:.2f} (goal 1.5)")
 
 
 def main() -> None:
@@ -159,24 +215,14 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     from fmus.build import precompile
-    precompile(lambda line: print(line, flush=True))
+    for backend in ("c", "numba"):
+        precompile(lambda line: print(line, flush=True), backend)
     figures = {"cpu_count": os.cpu_count(), "loadavg": os.getloadavg(), "after": kernel_figures()}
     if args.before:
         figures["before"] = before_figures(args.before)
-    for when in ("before", "after"):
-        for label, row in figures.get(when, {}).items():
-            ratio = row["python_us"] / row["compiled_us"]
-            print(f"{when:6s} {label:7s} AUV step: compiled {row['compiled_us']:8.1f} us, pure Python "
-                  f"{row['python_us']:8.1f} us: 1/{ratio:.0f} (goal 1/300)")
-            if "mission_us" in row:
-                print(f"{'':6s} {label:7s} with a current and noisy fixes: {row['mission_us']:8.1f} us")
-            if "split_python_us" in row:
-                print(f"{'':6s} {label:7s} split step: compiled {row['split_compiled_us']:6.1f} us, pure Python "
-                      f"{row['split_python_us']:8.1f} us: 1/{row['split_python_us'] / row['split_compiled_us']:.0f}")
     if args.first_run:
-        f = figures["first_run"] = first_run_figures()
-        print(f"first run {f['first_s']:.1f} s (compiled: {f['first_compiled']}), warm run {f['warm_s']:.1f} s "
-              f"(compiled: {f['second_compiled']}): ratio {f['ratio']:.2f} (goal 1.5)")
+        figures["first_run"] = {backend: first_run_figures(backend) for backend in ("c", "numba")}
+    report(figures)
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2) + "\n")
 

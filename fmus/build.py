@@ -8,13 +8,16 @@ that hash changes.
 pythonfmu imports the slave script (and so `cpf_physics`, `cpf_fmu_support`) from its temporary
 build folder to write the model description; `build_one` drops those modules again, or an
 FMU instantiated later in the same process would run the build's copy instead of its own.
-`precompile` compiles the physics kernels once for this machine and source version (numba's
-cache is shared by the source tree and every FMU's bundled copy, fmus/physics/jit_cache.py).
+`precompile` compiles the physics kernels once for this machine and source version: the C
+library (fmus/physics/cbuild.py) or numba's cache, each shared by the source tree and every
+FMU's bundled copy (the bundle carries ckernels.c; an FMU compiles it on first use if the
+cached library is missing).
 """
 from __future__ import annotations
 
 import hashlib
 import importlib
+import os
 import shutil
 import subprocess
 import sys
@@ -48,7 +51,7 @@ FMU_SOURCES: tuple[FmuSource, ...] = (
 
 def source_hash(source: FmuSource) -> str:
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    for path in [source.script, SUPPORT, *sorted(PHYSICS.glob("*.py"))]:
+    for path in [source.script, SUPPORT, *sorted(PHYSICS.glob("*.py")), *sorted(PHYSICS.glob("*.c"))]:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
@@ -91,15 +94,36 @@ def build_all(build_dir: Path, force: bool = False) -> dict[str, Path]:
     return paths
 
 
-def precompile(progress: Callable[[str], None] | None = None) -> bool:
-    """Compile every kernel signature the FMUs call into the shared numba cache, for the
+def precompile(progress: Callable[[str], None] | None = None, backend: str | None = None) -> bool:
+    """Compile the physics kernels of `backend` (default: the one the physics runs,
+    jit_cache.kernels_backend) once for this machine and source version: the C library
+    (cbuild.py), or every kernel signature the FMUs call into the shared numba cache, for the
     physics as the FMUs bundle it (`cpf_physics`, in a child process).
 
     Returns True when it compiled.  `progress` gets one line before compiling and one after;
-    nothing is said when the cache is already warm or numba is off.
+    nothing is said when the cache is already warm or the kernels are the readable Python.
+    When the C library cannot be built, it says so and compiles the numba kernels instead
+    (what the physics then falls back to).
     """
-    from fmus.physics import jit_cache
-    if not jit_cache.jit_enabled() or jit_cache.is_warm():
+    from fmus.physics import cbuild, jit_cache
+    backend = backend or jit_cache.kernels_backend()
+    if backend == "c":
+        if cbuild.library_path().exists():
+            return False
+        if progress:
+            progress(f"cpf: compiling the physics (C, once per machine and source version) into "
+                     f"{cbuild.library_path().parent} ...")
+        started = time.perf_counter()
+        try:
+            cbuild.build()
+        except cbuild.CompileError as exc:
+            if progress:
+                progress(f"cpf: the C kernels are unavailable ({str(exc).splitlines()[0]}); using numba")
+            return precompile(progress, "numba")
+        if progress:
+            progress(f"cpf: physics compiled in {time.perf_counter() - started:.1f} s")
+        return True
+    if backend != "numba" or not jit_cache.jit_enabled() or jit_cache.is_warm():
         return False
     if progress:
         progress(f"cpf: compiling the physics (numba, once per machine and source version) into "
@@ -109,7 +133,8 @@ def precompile(progress: Callable[[str], None] | None = None) -> bool:
         shutil.copytree(PHYSICS, Path(tmp) / jit_cache.FMU_PACKAGE, ignore=shutil.ignore_patterns("__pycache__"))
         code = (f"import sys; sys.path.insert(0, {tmp!r}); import fmus.build as b; "
                 f"b.call_every_kernel({jit_cache.FMU_PACKAGE!r})")
-        subprocess.run([sys.executable, "-c", code], check=True, cwd=HERE.parent)
+        env = {**os.environ, jit_cache.KERNELS_ENV: "numba"}
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=HERE.parent, env=env)
     if progress:
         progress(f"cpf: physics compiled in {time.perf_counter() - started:.1f} s")
     return True

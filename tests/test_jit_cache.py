@@ -47,6 +47,7 @@ def test_importing_parameters_or_the_package_imports_no_numba() -> None:
 def test_second_run_of_a_fresh_build_compiles_nothing(tmp_path, monkeypatch) -> None:
     cache = tmp_path / "numba"
     monkeypatch.setenv(jit_cache.CACHE_ENV, str(cache))  # here too: cache_dir() below reads it
+    monkeypatch.setenv(jit_cache.KERNELS_ENV, "numba")  # the numba backend (the C one: test_ckernels.py)
     env = dict(os.environ)
 
     def run(i: int) -> subprocess.CompletedProcess:
