@@ -14,11 +14,10 @@ locator below stamps every function of this package with the hash of *all* its s
 """
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Callable, TypeVar
-
 import sys
+from pathlib import Path
 from types import ModuleType
+from typing import Callable, TypeVar
 
 from .jit_cache import HERE, cache_dir, jit_enabled, kernels_backend, source_stamp
 

@@ -67,75 +67,84 @@ _frombuffer, _addressof = np.frombuffer, ctypes.addressof
 _ClosedBuf, _VehicleBuf = c_double * (_N_CLOSED + N_OUTPUTS), c_double * (_N_STATE + N_CONTRACT)
 _Out30, _Out8, _Out5, _Out2 = c_double * N_OUTPUTS, c_double * 8, c_double * 5, c_double * 2
 
-# Pointers of the arrays seen lately: id -> (array, address).  `a.ctypes.data` costs ~1 us a
-# call, a lookup ~0.1 us; the parameter arrays come back at every call, and so does the state
-# an entry point returned (registered when made).  Holding the array keeps its id (and its
-# buffer: a referenced array cannot be resized) from being reused while it is here.
-_seen: dict[int, tuple[np.ndarray, int]] = {}
-_SEEN_MAX = 64
+# Data addresses.  `a.ctypes.data` costs ~1 us a call; a writable array's buffer ~0.3 us
+# (ctypes' from_buffer, which also refuses a non-contiguous one); a lookup ~0.1 us.  The
+# parameter arrays (vehicle, path, gains) come back at every call: their addresses are kept,
+# id -> (array, address), holding the array so its id is not reused (and its buffer not
+# resized: numpy refuses to resize a referenced array) while it is here.
+_params: dict[int, tuple[np.ndarray, int]] = {}
+_PARAMS_MAX = 64
+_char_view = ctypes.c_char.from_buffer
 
 
-def _remember(a: np.ndarray, address: int) -> None:
-    if len(_seen) >= _SEEN_MAX:
-        _seen.clear()
-    _seen[id(a)] = (a, address)
-
-
-def _ptr(a, n: int) -> int:
-    """The address of a's float64 data; a must be a contiguous float64 array of >= n values
-    (as every caller passes: a converted copy would not outlive the lookup)."""
-    hit = _seen.get(id(a))
-    if hit is not None and hit[0] is a:
-        return hit[1]
+def _checked(a, n: int) -> int:
+    """The address of a's data after the full check (read-only arrays end up here too)."""
     if not (type(a) is np.ndarray and a.dtype == _F8 and a.ndim == 1 and a.flags.c_contiguous):
         raise TypeError(f"expected a contiguous 1-d float64 array, got {type(a).__name__} "
                         f"{getattr(a, 'dtype', '')} {getattr(a, 'shape', '')}")
     if a.shape[0] < n:
         raise ValueError(f"expected at least {n} values, got {a.shape[0]}")
-    address = a.ctypes.data
-    _remember(a, address)
+    return a.ctypes.data
+
+
+def _addr(a, n: int) -> int:
+    """The address of the data of a, a contiguous 1-d float64 array of at least n values (as every
+    caller passes: a converted copy would not outlive this call)."""
+    if type(a) is np.ndarray and a.dtype is _F8 and a.ndim == 1 and a.shape[0] >= n:
+        try:
+            return _addressof(_char_view(a))
+        except (TypeError, ValueError, BufferError):
+            pass  # read-only, or not contiguous
+    return _checked(a, n)
+
+
+def _ptr(a, n: int) -> int:
+    """_addr of a parameter array, remembered."""
+    hit = _params.get(id(a))
+    if hit is not None and hit[0] is a:
+        return hit[1]
+    address = _checked(a, n)
+    if len(_params) >= _PARAMS_MAX:
+        _params.clear()
+    _params[id(a)] = (a, address)
     return address
 
 
 def closed_loop_advance(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, env):
     """(y after n_sub RK4 sub-steps of size dt, the outputs there): kernels.closed_loop_advance."""
     buf = _ClosedBuf()
-    _advance(_ptr(y, _N_CLOSED), buf, v_r, dt, n_sub, pf_type, _ptr(vp_plant, P.N_VEHICLE_ARRAY),
-             _ptr(vp_model, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL), _ptr(env, 6),
+    _advance(_addr(y, _N_CLOSED), buf, v_r, dt, n_sub, pf_type, _ptr(vp_plant, P.N_VEHICLE_ARRAY),
+             _ptr(vp_model, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL), _addr(env, 6),
              _addressof(buf) + 8 * _N_CLOSED)
-    y_new = _frombuffer(buf, _F8, _N_CLOSED)
-    _remember(y_new, _addressof(buf))
-    return y_new, _frombuffer(buf, _F8, N_OUTPUTS, 8 * _N_CLOSED)
+    return _frombuffer(buf, _F8, _N_CLOSED), _frombuffer(buf, _F8, N_OUTPUTS, 8 * _N_CLOSED)
 
 
 def closed_loop_outputs(y, v_r, vp_model, pp, cp, env):
     out = _Out30()
-    _outputs(_ptr(y, _N_CLOSED), v_r, _ptr(vp_model, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL),
-             _ptr(env, 6), out)
+    _outputs(_addr(y, _N_CLOSED), v_r, _ptr(vp_model, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL),
+             _addr(env, 6), out)
     return _frombuffer(out, _F8)
 
 
 def vehicle_advance(x, u1, u2x, u2y, u2z, dt, n_sub, vp, cur_n, cur_e, cur_d):
     """(x after the RK4 sub-steps, its 12 contract outputs): kernels.vehicle_advance."""
     buf = _VehicleBuf()
-    _vehicle(_ptr(x, _N_STATE), buf, u1, u2x, u2y, u2z, dt, n_sub, _ptr(vp, P.N_VEHICLE_ARRAY), cur_n, cur_e, cur_d,
+    _vehicle(_addr(x, _N_STATE), buf, u1, u2x, u2y, u2z, dt, n_sub, _ptr(vp, P.N_VEHICLE_ARRAY), cur_n, cur_e, cur_d,
              _addressof(buf) + 8 * _N_STATE)
-    x_new = _frombuffer(buf, _F8, _N_STATE)
-    _remember(x_new, _addressof(buf))
-    return x_new, _frombuffer(buf, _F8, N_CONTRACT, 8 * _N_STATE)
+    return _frombuffer(buf, _F8, _N_STATE), _frombuffer(buf, _F8, N_CONTRACT, 8 * _N_STATE)
 
 
 def state_control(x, gamma, vp, pp, cp):
     """[force_x, torque_x, torque_y, torque_z, alpha3, e_x, e_y, e_z]: kernels.state_control."""
     out = _Out8()
-    _control(_ptr(x, _N_STATE), gamma, _ptr(vp, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL), out)
+    _control(_addr(x, _N_STATE), gamma, _ptr(vp, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL), out)
     return _frombuffer(out, _F8)
 
 
 def target_advance(gamma, eta, x, v_r, dt, n_sub, vp, pp, cp):
     """(gamma, eta) of the Type I target, the vehicle held at x: kernels.target_advance."""
     ge = _Out2()
-    _target(gamma, eta, _ptr(x, _N_STATE), v_r, dt, n_sub, _ptr(vp, P.N_VEHICLE_ARRAY), _ptr(pp, 1),
+    _target(gamma, eta, _addr(x, _N_STATE), v_r, dt, n_sub, _ptr(vp, P.N_VEHICLE_ARRAY), _ptr(pp, 1),
             _ptr(cp, P.N_CONTROL), ge)
     return ge[0], ge[1]
 
@@ -143,5 +152,5 @@ def target_advance(gamma, eta, x, v_r, dt, n_sub, vp, pp, cp):
 def true_errors(x, gamma, pp):
     """[e_x, e_y, e_z, cross_track, path_leg]: kernels.true_errors."""
     out = _Out5()
-    _errors(_ptr(x, _N_STATE), gamma, _ptr(pp, 1), out)
+    _errors(_addr(x, _N_STATE), gamma, _ptr(pp, 1), out)
     return _frombuffer(out, _F8)
