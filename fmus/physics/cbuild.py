@@ -69,12 +69,18 @@ def build(source: Path = SOURCE) -> tuple[Path, bool]:
     cc = compiler()
     if cc is None:
         raise CompileError("no C compiler found (set CC, or put cc or gcc on PATH)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=target.parent)
+    except OSError as exc:
+        raise CompileError(f"cannot write the C kernels' cache folder {target.parent}: {exc}") from None
     os.close(fd)
     try:
         cmd = [cc, *FLAGS, "-o", tmp, str(source), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as exc:  # CC names something that does not run
+            raise CompileError(f"cannot run the C compiler {cc}: {exc}") from None
         if proc.returncode != 0:
             raise CompileError(f"{Path(cc).name} failed ({proc.returncode}): {' '.join(cmd)}\n{proc.stderr}")
         os.chmod(tmp, 0o755)
