@@ -485,8 +485,8 @@ def main() -> None:
     figures: dict = {"cpu_count": os.cpu_count(), "loadavg_start": os.getloadavg(),
                      "zenoh": getattr(zenoh, "__version__", None)}
     try:
-        from fmus.physics._jit import JIT_ENABLED
-        figures["jit"] = JIT_ENABLED
+        from fmus.physics._jit import BACKEND, JIT_ENABLED
+        figures["jit"], figures["kernels"] = JIT_ENABLED, BACKEND
     except Exception:
         figures["jit"] = None
     started = time.perf_counter()

@@ -301,8 +301,8 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
     build_dir = args.build_dir.resolve()
     figures: dict = {"scenario": str(SCENARIO), "build_dir": str(build_dir), "repeat": args.repeat,
                      "cpu_count": os.cpu_count(), "jit": None}
-    from fmus.physics._jit import JIT_ENABLED
-    figures["jit"] = JIT_ENABLED
+    from fmus.physics._jit import BACKEND, JIT_ENABLED
+    figures["jit"], figures["kernels"] = JIT_ENABLED, BACKEND
 
     # 1. build + warm-up ---------------------------------------------------
     t0 = time.perf_counter()
@@ -311,7 +311,7 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
     auv_model = load_model(fmus["CpfAuv"], build_dir / "extracted")
     scn = load_scenario(SCENARIO, auv_model)
     log(f"scenario {scn.name}: {len(scn.vehicles)} vehicles, step {scn.step} s, stop {scn.stop_time} s; "
-        f"build/check {figures['build_s']:.1f} s; numba {'on' if JIT_ENABLED else 'OFF'}")
+        f"build/check {figures['build_s']:.1f} s; kernels {BACKEND}")
     t0 = time.perf_counter()
     time_cosim(build_dir, ("run.stop_time=10",))
     warm_cosim = time.perf_counter() - t0
