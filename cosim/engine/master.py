@@ -190,6 +190,15 @@ class Master:
         all_through = {s.name for s in sys_.instances if s.feedthrough and s.feedthrough_outputs is None}
         self._reads = [r for r in self._reads if r[0] not in all_through]
         self._jacobi = [n for n in inst if n not in ft and n in self._inputs]
+        self._wire_network()
+        self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
+        self._do_steps = [(name, i.do_step) for name, i in inst.items()]
+        self._wire_remote()
+
+    def _wire_network(self) -> None:
+        """What goes to the network each step (values, positions) and where its deliveries land
+        (value, valid and age inputs of the subscribers)."""
+        sys_, inst = self.system, self.instances
         self._subs = []
         self._received: dict[str, list[float]] = {name: [] for name in inst}
         for sub in sys_.subscriptions:
@@ -202,9 +211,6 @@ class Master:
         self._pubs = [(p.node, self._slot[(p.instance, p.variable)]) for p in sys_.publications]
         self._positions = [(p.node, *(self._slot[pair] for pair in p.position))
                            for p in sys_.publications if p.position]
-        self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
-        self._do_steps = [(name, i.do_step) for name, i in inst.items()]
-        self._wire_remote()
 
     def _place(self, keys: Sequence[tuple[str, str]]) -> None:
         """Give each (instance, variable) not yet placed the next slot of self._vals."""
