@@ -175,7 +175,10 @@ def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_
     n_steps = stats.count - 1
     # The theory's graph sequence and edge rule (an edge needs both directions up), so this
     # is the connected fraction of theory.json for a run that completed.
-    frac = connected_fraction(plan, list(vehicles), max(n_steps, 1), step)
+    # Under an acoustic channel the links' own schedules are not what delivers (the channel
+    # decides; theory.json's channel gives the link process it implies): no figure from them.
+    frac = None if getattr(plan, "channel", None) is not None else \
+        connected_fraction(plan, list(vehicles), max(n_steps, 1), step)
     out["graph_connected_fraction"] = frac
     out["coordination_decay"] = {
         "measured_rate": stats.decay_rates(),
@@ -183,7 +186,7 @@ def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_
         # gamma_13' = -k gamma_13 while links are up and is frozen while they are down:
         # its mean decay rate is exactly k times the connected fraction (docs/theory.md,
         # "The decay of gamma_13 during outages").
-        "predicted_mean_rate": k * frac,
+        "predicted_mean_rate": None if frac is None else k * frac,
     }
     mission = stats.mission.to_json()
     if mission:
@@ -203,5 +206,5 @@ def channel_summary(causes: Mapping[str, int]) -> dict:
             "delivered_fraction": (causes.get("", 0) / total) if total else None,
             "by_cause": named,
             "fraction_by_cause": {c: n / total for c, n in named.items()} if total else {},
-            "note": "graph_connected_fraction and predicted_mean_rate read the links' own schedules, which "
-                    "the channel does not change: see theory.json's channel for its link process"}
+            "note": "graph_connected_fraction and predicted_mean_rate are null: the channel, not the links' "
+                    "schedules, decides what is delivered; theory.json's channel gives the link process it implies"}

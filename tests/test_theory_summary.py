@@ -59,3 +59,15 @@ def test_connected_fraction_follows_the_edge_rule():
     nodes = ["auv1", "auv2", "auv3"]
     assert connected_fraction(plan, nodes, 100, H) == pytest.approx(0.6)
     assert connected_fraction(plan, nodes, 100, H, rule="either") == 1.0
+
+
+def test_a_channel_runs_summary_gives_no_rate_from_the_links_schedules():
+    """Under an acoustic channel every link's own schedule is always up, but the channel decides
+    what is delivered: the summary must not claim a connected fraction of 1 and a predicted rate
+    of k (the TDMA paper fleet decays at 0.0078 1/s, not 0.1)."""
+    from tests.acoustic_cases import tdma_plan
+    plan = tdma_plan()
+    summary = _summary(plan, list(plan.nodes), 200)
+    assert summary["graph_connected_fraction"] is None
+    assert summary["coordination_decay"]["predicted_mean_rate"] is None
+    assert _summary(_one_way_outage_plan(3), ["auv1", "auv2", "auv3"], 200)["graph_connected_fraction"] == 0.7
