@@ -173,13 +173,12 @@ class Master:
             slots = sub.slots if sub else ()
             if not conns and not slots:
                 continue
-            ages = [s[3] for s in slots if len(s) == 4 and s[3] is not None]
-            setter = inst[name].real_setter([c.dst_var for c in conns] + [s[1] for s in slots] + ages)
+            aged = sub.aged if sub else ()
+            setter = inst[name].real_setter([c.dst_var for c in conns] + [s[1] for s in slots] + [a for _, a in aged])
             affine = [(c.scale, c.offset) for c in conns]
             self._set_names[name] = ([(c.dst_var, f"{c.src}.{c.src_var}") for c in conns]
                                      + [(s[1], f"node {s[0]} over the network") for s in slots]
-                                     + [(s[3], f"the age of node {s[0]}'s message") for s in slots
-                                        if len(s) == 4 and s[3] is not None])
+                                     + [(a, f"the age of node {src}'s message") for src, a in aged])
             self._place([(c.src, c.src_var) for c in conns])   # imported ones get their slots here
             sources = [self._slot[(c.src, c.src_var)] for c in conns]
             self._inputs[name] = (_picker(sources), setter,
@@ -202,7 +201,7 @@ class Master:
         self._subs = []
         self._received: dict[str, list[float]] = {name: [] for name in inst}
         for sub in sys_.subscriptions:
-            aged = [s[0] for s in sub.slots if len(s) == 4 and s[3] is not None]
+            aged = [src for src, _ in sub.aged]
             nothing = [0.0] * (len(sub.slots) + len(aged))
             self._subs.append((sub.node, [s[0] for s in sub.slots],
                                inst[sub.instance].boolean_setter([s[2] for s in sub.slots]), sub.instance,

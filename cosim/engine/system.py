@@ -77,9 +77,10 @@ class Subscription:
                 raise ValueError(f"subscription of node {self.node!r}: a slot is (source, value, valid[, age]), "
                                  f"got {slot!r}")
 
-    def age_variable(self, i: int) -> str | None:
-        slot = self.slots[i]
-        return slot[3] if len(slot) == 4 else None
+    @property
+    def aged(self) -> tuple[tuple[str, str], ...]:
+        """(source node, age variable) of the slots that have an age input, in slot order."""
+        return tuple((slot[0], slot[3]) for slot in self.slots if len(slot) == 4 and slot[3] is not None)
 
 
 @dataclass(frozen=True)
