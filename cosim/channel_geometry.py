@@ -8,23 +8,23 @@ said in the report. Only the helix (section 7.1.2) is evaluated here; another pa
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from fmus.physics.params import PATH_PARAMS
+from fmus.physics.params import PATH_PARAMS, path_array
+from fmus.physics.path import helix
 
 GRID = 4001   # gamma samples over the run (a turn of the paper's helix is T = 400 of gamma)
 
 
 def _helix(start: Mapping[str, Any], gammas: np.ndarray) -> np.ndarray | None:
+    """p_d(gamma) of a vehicle's helix at each of `gammas` (the physics' own path.helix), or None."""
     if start.get("path", "helix") != "helix":
         return None
-    p = {s.name: float(start.get(s.name, s.default)) for s in PATH_PARAMS}
-    ang = 2.0 * math.pi / p["T"] * gammas + p["phi_d"]
-    return np.stack([p["c1"] * np.cos(ang), p["c1"] * np.sin(ang), p["c2"] * gammas + p["z0"]], axis=1)
+    pp = path_array({s.name: start[s.name] for s in PATH_PARAMS if s.name in start})
+    return np.array([helix(float(g), pp)[0] for g in gammas])
 
 
 def _start(start: Mapping[str, Any]) -> np.ndarray | None:
