@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from network.acoustic import Aloha, RangeSuccess, Tdma
+from network.acoustic.engine import delivery_step
 
 _EPS = 1e-9
 SURE = 1.0 - 1e-9   # a success probability this close to 1 counts as certain
@@ -100,7 +101,7 @@ def _deliver_step(t: float, r: float, ch: Any, h: float) -> tuple[int, int]:
     """(send step s, delivery step D) of a packet leaving at t over r m (receiver at rest)."""
     s = math.floor(t / h + _EPS)
     end = t + r / ch.sound_speed + ch.modem.airtime
-    return s, max(math.ceil((end + ch.modem.processing) / h - _EPS), math.floor(end / h + _EPS) + 1)
+    return s, delivery_step(end, ch.modem.processing, h)   # the emulator's rule
 
 
 def _tx_times(mac: Any, node: str, seed: int, horizon: float) -> list[float]:

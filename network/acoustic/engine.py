@@ -75,6 +75,12 @@ class _Rx:
 Decided = tuple[tuple[int, float, int, str], MessageRecord]   # (send step, tx time, sender order, dst), record
 
 
+def delivery_step(end: float, processing: float, h: float) -> int:
+    """The step a reception ending at `end` (s) is delivered at: the first at or after end +
+    processing, and strictly after the step holding end (never in its own send step)."""
+    return max(math.ceil((end + processing) / h - _EPS), math.floor(end / h + _EPS) + 1)
+
+
 class ChannelEngine:
     """Transmissions, receptions and fates on ``plan.channel`` for the nodes ``nodes``."""
 
@@ -127,9 +133,7 @@ class ChannelEngine:
         return math.floor(t / self.h + _EPS)
 
     def deliver_step(self, end: float) -> int:
-        """First step at or after end + processing, and strictly after the step holding end."""
-        h = self.h
-        return max(math.ceil((end + self.processing) / h - _EPS), self.step_of(end) + 1)
+        return delivery_step(end, self.processing, self.h)
 
     # -- rounds ---------------------------------------------------------------------------
     def advance(self, done: int) -> list[Decided]:
