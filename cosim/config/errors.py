@@ -18,7 +18,7 @@ from ..suggest import did_you_mean, nearest
 
 __all__ = ["ConfigError", "DeploymentError", "MappingError", "NetworkConfigError", "ScenarioError",
            "describe", "did_you_mean", "fail", "from_validation", "join_path", "nearest", "read_toml",
-           "unknown_keys", "unknown_keys_error"]
+           "unknown_keys", "unknown_keys_error", "validated"]
 
 TAG = "~"  # loc elements of our tagged unions start with this; they are not keys of the file
 
@@ -120,6 +120,19 @@ def from_validation(exc: ValidationError, prefix: str = "", cls: type[ConfigErro
     """The first error of a pydantic validation, as one of ours (the file stops at one error)."""
     path, what = describe(exc.errors(include_url=False)[0], prefix)
     return cls(path, what, source)
+
+
+def validated(model: Any, table: Any, where: str, cls: type[ConfigError] = ConfigError) -> Any:
+    """``model`` (a pydantic model class) validated from ``table``; an unknown key names itself
+    (``where.key: unknown key, did you mean ...``), any other error as from_validation says it."""
+    try:
+        return model.model_validate(table)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        if err["type"] == "cpf_unknown":
+            key = err["ctx"]["keys"][0]
+            raise cls(f"{where}.{key}", f"unknown key{did_you_mean(key, err['ctx']['allowed'])}") from None
+        raise from_validation(exc, where, cls) from None
 
 
 def read_toml(path: Path | str, what: str, cls: type[ConfigError] = ConfigError) -> dict[str, Any]:

@@ -29,9 +29,9 @@ import math
 import random
 from typing import Any, Literal
 
-from pydantic import Field, ValidationError
+from pydantic import Field
 
-from .errors import ConfigError, did_you_mean, from_validation
+from .errors import ConfigError, validated
 from .types import Finite, Integer, Table, Text, shaped_list
 
 Graph = Literal["line", "ring", "star", "k-nearest", "random"]
@@ -194,14 +194,7 @@ def _check_family_keys(fleet: dict, family: str) -> None:
 
 
 def _spec(fleet: Any) -> FleetSpec:
-    try:
-        spec = FleetSpec.model_validate(fleet)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        if err["type"] == "cpf_unknown":   # the key itself, as `fleet.grpah: unknown key`
-            key = err["ctx"]["keys"][0]
-            raise FleetError(f"fleet.{key}", f"unknown key{did_you_mean(key, err['ctx']['allowed'])}") from None
-        raise from_validation(exc, "fleet", FleetError) from None
+    spec = validated(FleetSpec, fleet, "fleet", FleetError)   # `fleet.grpah: unknown key, did you mean`
     _check_family_keys(fleet, spec.paths)
     return spec
 

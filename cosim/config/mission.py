@@ -26,9 +26,9 @@ import hashlib
 from collections.abc import Mapping
 from typing import Any
 
-from pydantic import Field, ValidationError
+from pydantic import Field
 
-from .errors import ConfigError, did_you_mean, from_validation
+from .errors import ConfigError, validated
 from .types import Finite, Integer, Table
 
 SEED_MAX = 2**31 - 1   # an FMI Integer is 32-bit signed
@@ -74,14 +74,7 @@ def nav_seed(seed: int, vehicle: str) -> int:
 def _spec(cls: type[Table], table: Any, where: str) -> Table:
     if not isinstance(table, dict):
         raise MissionError(where, f"expected a table, got {table!r}")
-    try:
-        return cls.model_validate(table)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        if err["type"] == "cpf_unknown":
-            key = err["ctx"]["keys"][0]
-            raise MissionError(f"{where}.{key}", f"unknown key{did_you_mean(key, err['ctx']['allowed'])}") from None
-        raise from_validation(exc, where, MissionError) from None
+    return validated(cls, table, where, MissionError)
 
 
 def current_parameters(spec: CurrentSpec) -> dict[str, Any]:
