@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from network.acoustic import Aloha, RangeSuccess, Tdma
-from network.acoustic.engine import delivery_step
+from network.acoustic.propagation import delivery_step
 
 _EPS = 1e-9
 SURE = 1.0 - 1e-9   # a success probability this close to 1 counts as certain

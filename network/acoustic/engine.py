@@ -40,7 +40,7 @@ from network.rng import draw64, rng_key, threshold
 from network.wire import MessageRecord
 
 from .channel import AcousticChannel
-from .propagation import Vec, arrival
+from .propagation import Vec, arrival, delivery_step
 from .success import PhysicalSuccess
 
 _EPS = 1e-9  # relative tolerance of the step grid (t / h of a start on a step is not exact)
@@ -73,12 +73,6 @@ class _Rx:
 
 
 Decided = tuple[tuple[int, float, int, str], MessageRecord]   # (send step, tx time, sender order, dst), record
-
-
-def delivery_step(end: float, processing: float, h: float) -> int:
-    """The step a reception ending at `end` (s) is delivered at: the first at or after end +
-    processing, and strictly after the step holding end (never in its own send step)."""
-    return max(math.ceil((end + processing) / h - _EPS), math.floor(end / h + _EPS) + 1)
 
 
 class ChannelEngine:

@@ -97,3 +97,11 @@ def arrival(p_tx: Vec, t_tx: float, p_rx: Vec, v_rx: Vec, t_ref: float, c: float
     disc = math.sqrt(rv * rv + a * rr)
     tau = (rv + disc) / a if rv >= 0.0 else rr / (disc - rv)
     return t_tx + tau
+
+
+def delivery_step(end: float, processing: float, h: float) -> int:
+    """The step a reception ending at `end` (s) is delivered at: the first at or after end +
+    processing, and strictly after the step holding end (never in its own send step); the
+    emulator's rule and cpf theory's."""
+    eps = 1e-9   # relative tolerance of the step grid (as the engine's)
+    return max(math.ceil((end + processing) / h - eps), math.floor(end / h + eps) + 1)
