@@ -137,3 +137,36 @@ def test_streaming_fit_equals_the_whole_table_fit_and_ignores_block_boundaries()
     assert rates["auv0-auv2"] is None
     after = t >= 50.0
     assert np.array_equal(whole.pf_max, rows[after][:, 5:].max(axis=0))
+
+
+def _messages(n: int, channel: bool) -> list:
+    from network.wire import MessageRecord
+    values = _samples()[0][:n]          # every bit pattern: nan, inf, subnormals, huge, tiny
+    out = []
+    for i in range(n):
+        delivered = bool(RNG.random() < 0.6)
+        physics = (float(RNG.random() * 10.0 ** RNG.integers(-5, 4)), RNG.random() * 3000.0, float("nan"), 0.192) \
+            if channel else ()
+        if channel and i % 7 == 0:
+            physics = (float("nan"),) * 4
+        out.append(MessageRecord(int(RNG.integers(0, 10**7)), f"auv{i % 5}", f"n-{i % 3}", float(values[i]),
+                                 delivered, int(RNG.integers(0, 10**7)) if delivered else None,
+                                 "" if delivered or not channel else "collision", *physics))
+    return out
+
+
+@pytest.mark.parametrize("channel", [False, True])
+@pytest.mark.parametrize("n, block", [(5000, 4096), (10, 4096), (300, 64), (0, 16)])
+def test_network_log_blocks_are_the_line_by_line_text(tmp_path, channel, n, block):
+    from cosim.engine.recorder import CHANNEL_HEADER, NETWORK_HEADER, NetworkLog, network_line
+    records = _messages(n, channel)
+    log = NetworkLog(tmp_path / "network.csv", 0.1, channel=channel, block=block)
+    for r in records:
+        log(r)
+    assert log.sent == n and log.delivered == sum(r.delivered for r in records)   # mid-run: held ones too
+    log.close()
+    expected = (CHANNEL_HEADER if channel else NETWORK_HEADER) + "".join(network_line(r, 0.1, channel) for r in records)
+    assert (tmp_path / "network.csv").read_text() == expected
+    assert log.dropped == n - log.delivered
+    if channel:
+        assert log.causes == ({"": log.delivered, "collision": log.dropped} if n else {})

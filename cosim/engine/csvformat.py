@@ -31,7 +31,12 @@ def format_rows(rows: np.ndarray) -> str:
         return "" if rows.ndim == 2 else format_rows_repr(np.atleast_2d(rows))
     if pa is None or rows.size < 64:    # a few values: repr is as quick
         return format_rows_repr(rows)
-    flat = rows.ravel()
+    lines = pc.binary_join_element_wise(repr_texts(rows.ravel()), _separators(*rows.shape), "")
+    return joined(lines)
+
+
+def repr_texts(flat: np.ndarray):
+    """repr of each value of a 1-D float array, as an Arrow string array (needs pyarrow)."""
     magnitude = np.abs(flat)
     with np.errstate(invalid="ignore"):
         integral = (flat == np.floor(flat)) & (magnitude < 1e9)
@@ -42,10 +47,16 @@ def format_rows(rows: np.ndarray) -> str:
     if not arrow_ok.all():
         others = flat[~arrow_ok].tolist()
         text = pc.replace_with_mask(text, pa.array(~arrow_ok), pa.array([repr(x) for x in others], pa.string()))
-    lines = pc.binary_join_element_wise(text, _separators(*rows.shape), "")
-    offsets = np.frombuffer(lines.buffers()[1], dtype=np.int32)
-    start, end = offsets[lines.offset], offsets[lines.offset + len(lines)]
-    return lines.buffers()[2].to_pybytes()[start:end].decode("ascii")
+    return text
+
+
+def joined(texts) -> str:
+    """The concatenation of an Arrow string array's values (one copy of its data buffer)."""
+    if not len(texts) or texts.buffers()[2] is None:    # nothing, or only empty strings
+        return ""
+    offsets = np.frombuffer(texts.buffers()[1], dtype=np.int32)
+    start, end = offsets[texts.offset], offsets[texts.offset + len(texts)]
+    return texts.buffers()[2].to_pybytes()[start:end].decode("utf-8")
 
 
 def _separators(n: int, width: int):

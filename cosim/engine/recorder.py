@@ -21,7 +21,7 @@ from typing import Callable, Sequence, TextIO
 
 import numpy as np
 
-from .csvformat import format_rows
+from .csvformat import format_rows, joined, pa, pc, repr_texts
 
 NETWORK_HEADER = "send_time,src,dst,value,status,delivery_time\n"
 # With an acoustic channel (network/acoustic/): why a message was lost, and its physics.
@@ -45,6 +45,10 @@ class _FlushingWriter:
         if now - self._last_flush > self._flush_seconds:
             self._file.flush()
             self._last_flush = now
+
+    def flush(self) -> None:
+        self._file.flush()
+        self._last_flush = time.monotonic()
 
     def close(self) -> None:
         if not self._file.closed:
@@ -225,17 +229,23 @@ class NetworkLog:
     With an acoustic channel: five more columns, cause, tx_time, distance, delay, airtime (s, s,
     m, s, s; empty when nan), after the schedule models' six, which keep their meaning, and the
     counts per cause in `causes`. `channel`: True / False, or None (default): from the first
-    record (a channel's records carry their tx_time), the header written then (or at close)."""
+    record (a channel's records carry their tx_time), the header written then (or at close).
 
-    def __init__(self, path: Path, step: float, flush_seconds: float = 0.5, *, channel: bool | None = None):
+    Records are held and written in blocks (`block` records, or every `flush_seconds`), each
+    block formatted column by column (the text repr() gives, as results.csv): a record costs
+    about a quarter of a line formatted on its own."""
+
+    def __init__(self, path: Path, step: float, flush_seconds: float = 0.5, *, channel: bool | None = None,
+                 block: int = 4096):
         self._path, self._flush_seconds = Path(path), flush_seconds
         self._writer: _FlushingWriter | None = None
         self._step = step
         self._channel = channel
-        self.sent = 0
-        self.delivered = 0
-        self.dropped = 0
-        self.causes: dict[str, int] = {}
+        self._block = block
+        self._held: list = []
+        self._last_write = time.monotonic()
+        self._sent = self._delivered = 0
+        self._causes: dict[str, int] = {}
         if channel is not None:
             self._open(channel)
 
@@ -245,23 +255,85 @@ class NetworkLog:
         return self._writer
 
     def __call__(self, record) -> None:  # network.emulator.MessageRecord
-        writer = self._writer or self._open(record.tx_time == record.tx_time)   # not nan: a channel's
-        h = self._step
-        self.sent += 1
-        if record.delivered:
-            self.delivered += 1
-            status, when = "delivered", repr(record.deliver_step * h)
-        else:
-            self.dropped += 1
-            status, when = "dropped", ""
-        line = f"{record.send_step * h!r},{record.src},{record.dst},{record.value!r},{status},{when}"
+        held = self._held
+        held.append(record)
+        if len(held) >= self._block or (not len(held) % 64 and time.monotonic() - self._last_write > self._flush_seconds):
+            self._write_held()
+
+    @property
+    def sent(self) -> int:
+        self._write_held()
+        return self._sent
+
+    @property
+    def delivered(self) -> int:
+        self._write_held()
+        return self._delivered
+
+    @property
+    def dropped(self) -> int:
+        return self.sent - self._delivered
+
+    @property
+    def causes(self) -> dict[str, int]:
+        """Messages per cause (an acoustic channel's; "" = delivered)."""
+        self._write_held()
+        return dict(self._causes)
+
+    def _write_held(self) -> None:
+        held, self._held = self._held, []
+        self._last_write = time.monotonic()
+        if not held:
+            return
+        writer = self._writer or self._open(held[0].tx_time == held[0].tx_time)   # not nan: a channel's
+        self._sent += len(held)
+        self._delivered += sum(r.delivered for r in held)
         if self._channel:
-            self.causes[record.cause] = self.causes.get(record.cause, 0) + 1
-            extra = ",".join("" if x != x else repr(x) for x in
-                             (record.tx_time, record.distance, record.delay, record.airtime))
-            line = f"{line},{record.cause},{extra}"
-        writer.write(line + "\n")
+            for r in held:
+                self._causes[r.cause] = self._causes.get(r.cause, 0) + 1
+        writer.write(network_lines(held, self._step, bool(self._channel)))
+        writer.flush()
 
     def close(self) -> None:
-        writer = self._writer or self._open(bool(self._channel))
-        writer.close()
+        try:
+            self._write_held()
+        finally:
+            writer = self._writer or self._open(bool(self._channel))
+            writer.close()
+
+
+def network_lines(records: Sequence, h: float, channel: bool) -> str:
+    """network.csv's lines of `records` (MessageRecords), as network_line writes each one."""
+    if pa is None or len(records) < 16:
+        return "".join(network_line(r, h, channel) for r in records)
+    send_step, src, dst, value, delivered, deliver_step, cause, *physics = zip(*records)
+    ok = pa.array(delivered, pa.bool_())
+    when = np.array(deliver_step, dtype=float) * h      # None (dropped) -> nan, written ""
+    columns = [repr_texts(np.array(send_step, dtype=float) * h), pa.array(src, pa.string()),
+               pa.array(dst, pa.string()), repr_texts(np.array(value, dtype=float)),
+               pc.if_else(ok, "delivered", "dropped"), _texts_or_empty(when)]
+    if channel:
+        columns += [pa.array(cause, pa.string()), *(_texts_or_empty(np.array(x, dtype=float)) for x in physics)]
+    return joined(pc.binary_join_element_wise(pc.binary_join_element_wise(*columns, ","), "", "\n"))
+
+
+def network_line(record, h: float, channel: bool) -> str:
+    """The definition of a network.csv line: repr of the times and the value."""
+    if record.delivered:
+        status, when = "delivered", repr(record.deliver_step * h)
+    else:
+        status, when = "dropped", ""
+    line = f"{record.send_step * h!r},{record.src},{record.dst},{record.value!r},{status},{when}"
+    if channel:
+        extra = ",".join("" if x != x else repr(x) for x in
+                         (record.tx_time, record.distance, record.delay, record.airtime))
+        line = f"{line},{record.cause},{extra}"
+    return line + "\n"
+
+
+def _texts_or_empty(values: np.ndarray):
+    """repr texts, "" where nan."""
+    missing = np.isnan(values)
+    if not missing.any():
+        return repr_texts(values)
+    return pc.if_else(pa.array(missing), "", repr_texts(np.where(missing, 0.0, values)))
