@@ -51,6 +51,7 @@ from cosim.run import RunOptions, run_scenario  # noqa: E402
 from cosim.scenario import load_scenario  # noqa: E402
 from fmus.build import build_all  # noqa: E402
 from fmus.physics import closed_loop as cl  # noqa: E402
+from benchmarks import step_floor  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "paper-fig5.toml"
 TARGET_WALL = 10.0      # s, whole 1200 s scenario
@@ -439,6 +440,10 @@ def _main(args: argparse.Namespace, before: Before | None) -> None:
         log(f"results.csv of {args.before} and of this tree: {'identical' if b['same_results'] else 'DIFFERENT'}")
     if agree is not None:
         log(f"co-sim vs reference, max |delta gamma| over the run: {agree:.3g}")
+    floor = step_floor.measure(SCENARIO, build_dir)   # after the runs above: warm
+    figures["step_floor"] = floor
+    log("")
+    step_floor.report(floor, cosim_wall=ls["best"], say=log)
 
     log("")
     log(f"== accuracy: RK4 internal step, auv1 alone, v_r = 1/3 held, {stop:g} s, sampled every {chunk:g} s, "

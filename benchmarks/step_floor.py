@@ -1,0 +1,151 @@
+"""Where one co-simulation step of a scenario goes, and the floor of this stack (a benchmark part).
+
+Each figure is a run of the whole scenario's steps in this process, timed in the same run as the
+others (machines of this kind differ several-fold between sessions, so only the ratios travel):
+
+- FMI calls: the master's own getters, setters and doSteps of a step, called in its order with
+  the values of its first step, and nothing else (no master bookkeeping, network or recording);
+- master without network and recording: `Master.run` with the exchange answered by an empty
+  dict and rows dropped;
+- recording: the scenario's rows (its columns, real values from the monolithic reference)
+  appended to a ResultsRecorder writing results.csv.
+
+The floor of a co-simulation step is FMI calls + recording: what remains with a free master
+and a free network; the monolithic reference writes the same results.csv.
+
+    .venv/bin/python benchmarks/step_floor.py [--scenario scenarios/paper-fig5.toml] [--build-dir DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from cosim.exit import before_loading_fmus, hard_exit  # noqa: E402
+
+before_loading_fmus()
+
+from cosim.engine.master import Master, MasterOptions  # noqa: E402
+from cosim.engine.recorder import ResultsRecorder  # noqa: E402
+from cosim.reference import run_reference  # noqa: E402
+from cosim.run import load_run  # noqa: E402
+
+
+class _Silent:
+    """A network that delivers nothing at once, and a recorder that keeps nothing."""
+
+    def exchange(self, step, values, positions=None):
+        return {}
+
+    def append(self, row) -> None:
+        pass
+
+
+def _master(system, scn, build_dir: Path, models) -> Master:
+    master = Master(system, MasterOptions(step=scn.step, stop_time=scn.stop_time,
+                                          extract_dir=build_dir / "extracted", progress=False),
+                    _Silent(), _Silent(), models)
+    master.setup()
+    return master
+
+
+def fmi_calls(master: Master) -> float:
+    """Seconds for every step's FMI calls alone, as the master makes them (values of step 0)."""
+    master.step_once(0)   # real values in its slots
+    vals = master._vals
+    reads = [getter for _, _, getter, _, _ in master._reads + list(master._ft_reads.values())]
+    sets = [(setter, pick(vals) + master._received[name]) for name, (pick, setter, _) in master._inputs.items()]
+    steps = [do_step for _, do_step in master._do_steps]
+    h = master.options.step
+    started = time.perf_counter()
+    for k in range(1, master.n_steps):
+        t = k * h
+        for get in reads:
+            get()
+        for set_, values in sets:
+            set_(values)
+        for do_step in steps:
+            do_step(t, h)
+    return time.perf_counter() - started
+
+
+def measure(scenario: Path, build_dir: Path, repeat: int = 3) -> dict:
+    """Each part's fastest of `repeat` runs, in seconds for the whole run."""
+    runs = [_measure_once(scenario, build_dir) for _ in range(repeat)]
+    return {k: (min(r[k] for r in runs) if isinstance(v, float) else v) for k, v in runs[0].items()}
+
+
+def _measure_once(scenario: Path, build_dir: Path) -> dict:
+    fmus, models_by_name, scn, system = load_run(scenario, build_dir)
+    models = {fmus[name]: model for name, model in models_by_name.items()}
+    figures = {}
+    with tempfile.TemporaryDirectory(prefix="cpf-floor-") as tmp:
+        started = time.perf_counter()
+        run_reference(scn, Path(tmp) / "reference.csv")
+        figures["reference"] = time.perf_counter() - started
+        import numpy as np
+        rows = np.loadtxt(Path(tmp) / "reference.csv", delimiter=",", skiprows=1, ndmin=2).tolist()
+        master = _master(system, scn, build_dir, models)
+        try:
+            figures["fmi_calls"] = fmi_calls(master)
+        finally:
+            master.close()
+        master = _master(system, scn, build_dir, models)
+        try:
+            started = time.perf_counter()
+            master.run()
+            figures["master_no_network_no_recording"] = time.perf_counter() - started
+        finally:
+            master.close()
+        columns = [f"{i}.{v}" for i, v in system.record]
+        recorder = ResultsRecorder(Path(tmp) / "results.csv", columns, keep=())
+        started = time.perf_counter()
+        for row in rows:
+            recorder.append(row)
+        recorder.close()
+        figures["recording"] = time.perf_counter() - started
+    figures["steps"] = len(rows)
+    figures["calls_per_step"] = (len(master._reads) + len(master._ft_reads) + len(master._inputs)
+                                 + len(master._do_steps))
+    return figures
+
+
+def report(figures: dict, cosim_wall: float | None = None, say=print) -> None:
+    n = figures["steps"]
+    us = {k: v / n * 1e6 for k, v in figures.items() if isinstance(v, float)}
+    floor = us["fmi_calls"] + us["recording"]
+    say(f"where a step goes ({n} steps, us per step, this run):")
+    if cosim_wall is not None:
+        say(f"  co-simulation as run (its master loop)  {cosim_wall / n * 1e6:7.1f}")
+    say(f"  master without network and recording    {us['master_no_network_no_recording']:7.1f}"
+        f"  (of which FMI calls {us['fmi_calls']:.1f}: {figures['calls_per_step']} calls)")
+    say(f"  recording results.csv alone             {us['recording']:7.1f}")
+    if cosim_wall is not None:
+        rest = cosim_wall / n * 1e6 - us["master_no_network_no_recording"] - us["recording"]
+        say(f"  network (the rest)                      {rest:7.1f}")
+    say(f"  monolithic reference                    {us['reference']:7.1f}")
+    say(f"  floor: FMI calls + recording = {floor:.1f} us, {floor / us['reference']:.2f}x the reference "
+        "(a free master and a free network could not go below it)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper-fig5.toml")
+    ap.add_argument("--build-dir", type=Path, default=ROOT / "build")
+    args = ap.parse_args()
+    _measure_once(args.scenario, args.build_dir.resolve())   # warm: compiled code and FMUs loaded
+    report(measure(args.scenario, args.build_dir.resolve()))
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    finally:
+        sys.stdout.flush()
+        hard_exit(0)
