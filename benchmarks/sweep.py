@@ -1,17 +1,19 @@
 """Benchmark: sweep throughput on a 2-worker Dask LocalCluster against the same cases one after
 another in one process, and the cost per vehicle and step of ring fleets with their peak memory.
 
-Part 1 runs --cases cases of the paper scenario (--stop-time s each, a delay axis) twice: through
-`cpf sweep` (cluster start-up included) and as a loop of the same case function in this process.
-Both sides run warm (FMUs built, physics compiled) and are timed in this run; the ratio is the
-figure (target >= 1.8 on 2 cores).
+Part 1 runs --cases cases of the paper scenario (--stop-time s each, a delay axis) three ways:
+one after another in this process, on a warm 2-worker LocalCluster, and on 2 warm plain processes
+without Dask, in --rounds interleaved rounds (each round also times the machine's own ceiling, a
+CPU-bound loop in 2 processes against one), so a slow spell of this noisy machine hits the sides of
+a round alike; the figure is the median over rounds of cluster / one process (target >= 1.8 on 2
+cores). Then `cpf sweep` end to end once (cluster start-up included).
 Part 2 runs ring fleets of --fleets vehicles (benchmarks/fleet.py, --fleet-time s) with `cpf run`,
 each in its own process, and prints wall time per vehicle and step and the process's peak RSS
 (--before REV: the same fleets with the code at REV too, from a temporary git worktree, each size
 right after this code's run), then where a --profile N vehicle run's stepping loop spends its time
 (cProfile: physics, FMU slaves, FMI calls, network, recording, master loop).
 
-    .venv/bin/python benchmarks/sweep.py [--cases 8] [--stop-time 300] [--fleets 3,10,30,100]
+    .venv/bin/python benchmarks/sweep.py [--cases 8] [--stop-time 300] [--rounds 3] [--fleets 3,10,30,100]
         [--fleet-time 50] [--skip 1|2] [--before REV] [--profile 100]
 """
 from __future__ import annotations
@@ -50,11 +52,10 @@ def _cpf(build_dir: Path, *args: str) -> subprocess.CompletedProcess:
     return proc
 
 
-def part1(build_dir: Path, cases: int, stop_time: float, workers: int) -> None:
+def part1(build_dir: Path, cases: int, stop_time: float, workers: int, rounds: int = 3) -> None:
     from cosim.sweep.cases import expand
     from cosim.sweep.runner import _payload
     from cosim.sweep.spec import load_sweep
-    from cosim.sweep.worker import run_case
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         spec = _sweep_file(folder, cases, stop_time)
@@ -62,45 +63,96 @@ def part1(build_dir: Path, cases: int, stop_time: float, workers: int) -> None:
              "--no-plots", "--no-progress", "--out", str(folder / "warm"))   # compiled once, cached
         sweep = load_sweep(spec)
         payloads = [_payload(sweep, case, str(build_dir)) for case in expand(sweep)]
-        run_case(payloads[0])   # this process warm too (FMUs loaded once per process)
-        started = time.perf_counter()
-        for payload in payloads:
-            result = run_case(payload)
-            assert result.status == "completed", result.error
-        sequential = time.perf_counter() - started
-        steady = _on_cluster(payloads, workers)
-        pool = _on_plain_processes(payloads, workers)
+        # Rounds of (one process, cluster, plain processes, the CPU control), so a slow spell of
+        # this machine hits the sides of a round alike; each ratio is within its round. "One
+        # process" is a worker process of its own too: this one hosts a Dask client whose thread
+        # would share the case's interpreter.
+        table = []
+        with _WarmPool(payloads[0], 1) as single, _WarmCluster(payloads[0], workers) as cluster, \
+                _WarmPool(payloads[0], workers) as pool:
+            for _ in range(rounds):
+                table.append({"one": single.run(payloads), "cluster": cluster.run(payloads),
+                              "plain": pool.run(payloads), "ceiling": _cpu_ceiling(workers)})
         started = time.perf_counter()
         _cpf(build_dir, "sweep", str(spec), "--out", str(folder / "out"), "--workers", str(workers), "--no-progress")
-        cluster = time.perf_counter() - started
-    print(f"part 1: {cases} cases of the paper scenario, {stop_time:g} s each")
-    print(f"  one process, one after another: {sequential:7.2f} s  ({60 * cases / sequential:6.1f} cases/min)")
-    print(f"  {workers}-worker LocalCluster, warm:     {steady:7.2f} s  ({60 * cases / steady:6.1f} cases/min)")
-    print(f"  cpf sweep end to end:           {cluster:7.2f} s  ({60 * cases / cluster:6.1f} cases/min: cluster "
-          "start-up, worker imports and first FMU loads included)")
-    print(f"  {workers} plain processes, warm:        {pool:7.2f} s  ({60 * cases / pool:6.1f} cases/min: no Dask, "
-          "the same case function)")
-    ceiling = _cpu_ceiling(workers)
-    print(f"  throughput ratio, warm cluster / one process: {sequential / steady:.2f}x (target >= 1.8 on 2 cores); "
-          f"end to end: {sequential / cluster:.2f}x; {workers} plain processes: {sequential / pool:.2f}x")
-    print(f"  the machine's own ceiling: a CPU-bound Python loop in {workers} processes runs {ceiling:.2f}x the work "
-          f"of one in the same time; the warm cluster reaches {sequential / steady / ceiling:.0%} of it")
+        end_to_end = time.perf_counter() - started
+    print(f"part 1: {cases} cases of the paper scenario, {stop_time:g} s each, {rounds} rounds")
+    print(f"  {'round':>5} {'one process':>12} {f'{workers}-worker cluster':>17} {f'{workers} plain processes':>19} "
+          f"{'cluster / one':>14} {'plain / one':>12} {'CPU control':>12}")
+    for i, r in enumerate(table, 1):
+        print(f"  {i:5d} {r['one']:10.2f} s {r['cluster']:15.2f} s {r['plain']:17.2f} s "
+              f"{r['one'] / r['cluster']:13.2f}x {r['one'] / r['plain']:11.2f}x {r['ceiling']:11.2f}x")
+    ratios = sorted(r["one"] / r["cluster"] for r in table)
+    plain = sorted(r["one"] / r["plain"] for r in table)
+    ceilings = sorted(r["ceiling"] for r in table)
+    median = ratios[len(ratios) // 2]
+    one = min(r["one"] for r in table)
+    print(f"  throughput ratio, warm cluster / one process: median {median:.2f}x, best {ratios[-1]:.2f}x "
+          f"(target >= 1.8 on 2 cores; {60 * cases / one:.1f} cases/min in one process at best); "
+          f"2 plain processes: median {plain[len(plain) // 2]:.2f}x")
+    print(f"  the machine's own ceiling: a CPU-bound Python loop in {workers} processes runs median "
+          f"{ceilings[len(ceilings) // 2]:.2f}x the work of one in the same time")
+    print(f"  cpf sweep end to end: {end_to_end:.2f} s ({one / end_to_end:.2f}x the fastest one-process run: "
+          "cluster start-up, worker imports and first FMU loads included)")
 
 
-def _on_cluster(payloads, workers: int) -> float:
-    """Seconds for the cases on a LocalCluster whose workers already ran one case each."""
-    from dask.distributed import Client, LocalCluster, wait
-    from cosim.sweep.worker import run_case
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
-        for address in list(client.scheduler_info()["workers"]):
-            client.submit(run_case, payloads[0], workers=[address], pure=False).result()
+class _WarmCluster:
+    """A LocalCluster whose workers already ran one case each; `run` times a batch of cases."""
+
+    def __init__(self, warm_payload, workers: int):
+        self._warm, self._workers = warm_payload, workers
+
+    def __enter__(self):
+        from dask.distributed import Client, LocalCluster
+        from cosim.sweep.worker import run_case
+        self._cluster = LocalCluster(n_workers=self._workers, threads_per_worker=1, processes=True,
+                                     host="127.0.0.1", dashboard_address=None)
+        self._client = Client(self._cluster)
+        for address in list(self._client.scheduler_info()["workers"]):
+            self._client.submit(run_case, self._warm, workers=[address], pure=False).result()
+        return self
+
+    def run(self, payloads) -> float:
+        from dask.distributed import wait
+        from cosim.sweep.worker import run_case
         started = time.perf_counter()
-        futures = client.map(run_case, payloads, pure=False)
+        futures = self._client.map(run_case, payloads, pure=False)
         wait(futures)
         elapsed = time.perf_counter() - started
         assert all(f.result().status == "completed" for f in futures)
-    return elapsed
+        return elapsed
+
+    def __exit__(self, *exc) -> None:
+        self._client.close()
+        self._cluster.close()
+
+
+class _WarmPool:
+    """`workers` plain processes (no Dask) that each ran one case first; `run` times a batch."""
+
+    def __init__(self, warm_payload, workers: int):
+        self._warm, self._workers = warm_payload, workers
+
+    def __enter__(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        self._pool = ProcessPoolExecutor(self._workers, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=_warm_worker, initargs=(self._warm,))
+        seen: set[int] = set()
+        while len(seen) < self._workers:   # a task ran on every process: each has run its warm-up case
+            seen.update(self._pool.map(_pid, [0.05] * (2 * self._workers)))
+        return self
+
+    def run(self, payloads) -> float:
+        from cosim.sweep.worker import run_case
+        started = time.perf_counter()
+        results = list(self._pool.map(run_case, payloads))
+        elapsed = time.perf_counter() - started
+        assert all(r.status == "completed" for r in results)
+        return elapsed
+
+    def __exit__(self, *exc) -> None:
+        self._pool.shutdown()
 
 
 def _spin(n: int) -> int:
@@ -113,18 +165,21 @@ def _spin(n: int) -> int:
 
 def _cpu_ceiling(workers: int, n: int = 4_000_000) -> float:
     """How many times one process's work `workers` processes do in the same time (best of 3): what any
-    scheme of `workers` worker processes can reach on this machine (2 vCPUs may share a core)."""
+    scheme of `workers` worker processes can reach on this machine (2 vCPUs may share a core).
+    Both sides run in the pool's processes (this one hosts the benchmark's Dask client)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
-    one = min(_timed(_spin, n) for _ in range(3))
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         list(pool.map(_spin, [1000] * workers))   # the processes are up
-        parallel = []
+        one, parallel = [], []
         for _ in range(3):
+            started = time.perf_counter()
+            pool.submit(_spin, n).result()
+            one.append(time.perf_counter() - started)
             started = time.perf_counter()
             list(pool.map(_spin, [n] * workers))
             parallel.append(time.perf_counter() - started)
-    return workers * one / min(parallel)
+    return workers * min(one) / min(parallel)
 
 
 def _timed(fn, *args) -> float:
@@ -142,23 +197,6 @@ def _warm_worker(payload) -> None:
     from cosim.sweep.worker import _guard_process_exit, run_case
     _guard_process_exit()   # pythonfmu 0.7.0's exit (cosim/exit.py)
     run_case(payload)
-
-
-def _on_plain_processes(payloads, workers: int) -> float:
-    """Seconds for the cases on `workers` plain processes (no Dask) that each ran one case first."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    from cosim.sweep.worker import run_case
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_warm_worker, initargs=(payloads[0],)) as pool:
-        seen: set[int] = set()
-        while len(seen) < workers:   # a task ran on every process: each has run its warm-up case
-            seen.update(pool.map(_pid, [0.05] * (2 * workers)))
-        started = time.perf_counter()
-        results = list(pool.map(run_case, payloads))
-        elapsed = time.perf_counter() - started
-    assert all(r.status == "completed" for r in results)
-    return elapsed
 
 
 def _fleet_child(mode: str, tree: Path, build_dir: Path, scenario: Path, out: Path) -> tuple[dict, int]:
@@ -246,6 +284,7 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=8)
     ap.add_argument("--stop-time", type=float, default=300.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=3, help="part 1: interleaved rounds of the three ways")
     ap.add_argument("--fleets", default="3,10,30,100")
     ap.add_argument("--fleet-time", type=float, default=50.0)
     ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "bench")
@@ -256,7 +295,7 @@ def main() -> None:
                     help="part 2: profile a ring fleet of N vehicles (0: none)")
     args = ap.parse_args()
     if args.skip != "1":
-        part1(args.build_dir, args.cases, args.stop_time, args.workers)
+        part1(args.build_dir, args.cases, args.stop_time, args.workers, args.rounds)
     if args.skip != "2":
         part2(args.build_dir, [int(n) for n in args.fleets.split(",")], args.fleet_time, before=args.before,
               repeat=args.repeat)
