@@ -1,15 +1,20 @@
 """Real runs over the acoustic channel: paper-tdma in-process and distributed give the same
 files; every packet of a TDMA run is delivered with the theory's delay; vehicles that drift
 apart lose their links exactly when their recorded distance leaves the range model's ranges;
-age compensation changes the run (and only when asked)."""
+age compensation changes the run (and only when asked); a third-party vehicle FMU (split from its
+path follower) reports its true position to the channel."""
 from __future__ import annotations
 
 import csv
 import json
 import math
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TDMA = "scenarios/paper-tdma.toml"
 DRIFT = "scenarios/drift-out-of-range.toml"
@@ -81,3 +86,50 @@ def test_drift_out_of_range_against_the_recorded_positions(cpf, tmp_path):
     out_times = [float(r["tx_time"]) for r in rows if r["cause"] == "out-of-range" and r["src"] == "auv2"
                  and r["dst"] == "auv3"]
     assert 350.0 < min(out_times) < 550.0   # 20 m apart near g = 160, ~0.38 1/s (the scenario file)
+
+
+SURVEY_C = "scenarios/survey-c-vehicle.toml"
+RANGE_CHANNEL = """[network]
+freshness = 1.5
+seed = 0
+
+[network.channel]
+modem = "micromodem-psk5400"
+mac = "tdma"
+
+[network.channel.tdma]
+frame = 1.5
+
+[network.channel.range]
+comm_range = 200.0
+detection_range = 250.0
+interference_range = 600.0
+p_success = 1.0
+"""
+
+
+def test_a_third_party_vehicle_reports_its_true_position_to_the_channel(cpf, tmp_path):
+    # survey-c-vehicle's auv3 is the C vehicle FMU (its own frames) with our path follower: its
+    # position reaches the channel through the split path (mapped contract outputs), not the
+    # composite AUV's outputs.  Every record's distance must be the recorded positions' (NED).
+    text = (ROOT / SURVEY_C).read_text()
+    assert "[network]\ndelay = 1.0\n" in text
+    scenario = tmp_path / "split-channel.toml"
+    scenario.write_text(text.replace("[network]\ndelay = 1.0\n", RANGE_CHANNEL)
+                        .replace('name = "survey-c-vehicle"', 'name = "split-channel"'))
+    run = cpf("run", str(scenario), "--set", "run.stop_time=60.0", "--no-plots", out=tmp_path / "out")
+    assert run.returncode == 0, run.stderr
+    res, step = run.results(), 0.02
+    rows = _packets(tmp_path / "out")
+    assert {r["status"] for r in rows} == {"delivered"} and len(rows) == 40 * 4 + 1   # 40 frames of 1.5 s
+    with_auv3 = 0
+    for r in rows:
+        k = int(round(float(r["tx_time"]) / step))   # slot starts fall on steps
+        pa, pb = (np.array([res[f"{n}.{c}"][k] for c in "xyz"]) for n in (r["src"], r["dst"]))
+        # transmitter at tx to receiver at the arrival 0.05 s later: vehicles at <= 1 m/s move < 5 cm
+        assert float(r["distance"]) == pytest.approx(float(np.linalg.norm(pa - pb)), abs=0.02), r
+        assert float(r["delay"]) == pytest.approx(float(r["airtime"]) + 0.5 + float(r["distance"]) / 1500.0, abs=1e-6)
+        with_auv3 += "auv3" in (r["src"], r["dst"])
+    assert with_auv3 == 80
+    # the fleet moved (about 15 m): a position stuck at the start would miss by metres
+    assert np.hypot(res["auv3.x"][-1] - res["auv3.x"][0], res["auv3.y"][-1] - res["auv3.y"][0]) > 10.0
