@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
@@ -89,11 +91,12 @@ def _measure_once(scenario: Path, build_dir: Path) -> dict:
         started = time.perf_counter()
         run_reference(scn, Path(tmp) / "reference.csv")
         figures["reference"] = time.perf_counter() - started
-        import numpy as np
         rows = np.loadtxt(Path(tmp) / "reference.csv", delimiter=",", skiprows=1, ndmin=2).tolist()
         master = _master(system, scn, build_dir, models)
         try:
             figures["fmi_calls"] = fmi_calls(master)
+            figures["calls_per_step"] = (len(master._reads) + len(master._ft_reads) + len(master._inputs)
+                                         + len(master._do_steps))
         finally:
             master.close()
         master = _master(system, scn, build_dir, models)
@@ -111,8 +114,6 @@ def _measure_once(scenario: Path, build_dir: Path) -> dict:
         recorder.close()
         figures["recording"] = time.perf_counter() - started
     figures["steps"] = len(rows)
-    figures["calls_per_step"] = (len(master._reads) + len(master._ft_reads) + len(master._inputs)
-                                 + len(master._do_steps))
     return figures
 
 

@@ -182,12 +182,6 @@ def _cpu_ceiling(workers: int, n: int = 4_000_000) -> float:
     return workers * min(one) / min(parallel)
 
 
-def _timed(fn, *args) -> float:
-    started = time.perf_counter()
-    fn(*args)
-    return time.perf_counter() - started
-
-
 def _pid(wait: float) -> int:
     time.sleep(wait)
     return os.getpid()

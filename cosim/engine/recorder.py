@@ -16,6 +16,7 @@ row on disk; observers always see every row.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Callable, Sequence, TextIO
 
@@ -245,7 +246,7 @@ class NetworkLog:
         self._held: list = []
         self._last_write = time.monotonic()
         self._sent = self._delivered = 0
-        self._causes: dict[str, int] = {}
+        self._causes: Counter[str] = Counter()
         if channel is not None:
             self._open(channel)
 
@@ -289,8 +290,7 @@ class NetworkLog:
         self._sent += len(held)
         self._delivered += sum(r.delivered for r in held)
         if self._channel:
-            for r in held:
-                self._causes[r.cause] = self._causes.get(r.cause, 0) + 1
+            self._causes.update(r.cause for r in held)
         writer.write(network_lines(held, self._step, bool(self._channel)))
         writer.flush()
 
