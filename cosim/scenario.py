@@ -345,3 +345,5 @@ def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_
         scale, offset = m.inverse()
         connections.append(Connection(name, contract, dyn, m.variable, scale, offset))
     record += [(name, var) for var in SPLIT_RECORD + tuple(v for v in FOLLOWER_MISSION_OUTPUTS if v in scn.record)]
+    if "current_n" in scn.record and any(k.startswith("current_") for k in sv.parameters):
+        record += [(dyn, "current_n"), (dyn, "current_e")]   # our CpfVehicle in a current: its outputs

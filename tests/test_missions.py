@@ -3,6 +3,7 @@ the current speed, noisy navigation seeded and reproducible, a third-party vehic
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,3 +111,24 @@ def test_a_third_party_vehicle_flies_the_survey_like_ours(cpf, tmp_path):
     assert theirs < 0.5 and ours < 0.5
     assert set(np.unique(r["auv3.path_leg"])) >= {0.0, 1.0}   # round the turn, on its offset path
     assert run.summary["max_final_coordination_error"] < 1e-2
+
+
+def test_a_split_cpf_vehicle_records_the_current_it_flies_in(cpf, tmp_path):
+    # helices-current with auv3 as our split pair (CpfPathFollower + CpfVehicle) in a Gauss-Markov
+    # current: the dynamics FMU's current is recorded, and it is the composite AUVs' one field.
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "helices-current.toml").read_text()
+    text = text.replace("direction = 0.0      # rad: flowing north",
+                        "direction = 0.5\nspeed_sigma = 0.02\ndirection_sigma = 0.1\ntau = 20.0\nseed = 3")
+    text = text.replace("[vehicles.auv3]\n", '[vehicles.auv3]\nvehicle = "CpfVehicle"\n')
+    scenario = tmp_path / "split-current.toml"
+    scenario.write_text(text)
+    run = cpf("run", str(scenario), "--set", "run.stop_time=5.0", "--set", "run.step=0.005", "--no-plots",
+              out=tmp_path / "out")
+    assert run.returncode == 0, run.stderr
+    res = run.results()
+    assert "auv3.current_n" not in res   # the path follower does not know the current
+    split_n, split_e = res["auv3_vehicle.current_n"], res["auv3_vehicle.current_e"]
+    assert np.array_equal(split_n, res["auv1.current_n"]) and np.array_equal(split_e, res["auv1.current_e"])
+    assert np.ptp(split_n) > 0 and np.ptp(split_e) > 0   # it varies (Gauss-Markov), so equality says something
+    speed = np.hypot(split_n, split_e)
+    assert abs(float(np.mean(speed)) - 0.1) < 0.05
