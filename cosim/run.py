@@ -18,6 +18,7 @@ from pathlib import Path
 
 from fmus.build import build_all, precompile
 from network.inprocess import InProcessNetwork
+from theory.delivered import DeliveredConnectivity
 from theory.results import TheoryResult
 
 from .engine.distributed import DistributedOptions
@@ -222,7 +223,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
     stats = SeriesStats(["time", *columns], list(scn.vehicles), scn.transient)   # the summary, streamed
     recorder = ResultsRecorder(out / "results.csv", columns, every=options.record_every, keep=(),
                                formats=RECORD_FORMATS[options.record_format], observers=[stats.update])
-    netlog = NetworkLog(out / "network.csv", grid.step, channel=scn.plan.channel is not None)
+    delivered = DeliveredConnectivity(list(scn.vehicles), scn.plan.links, grid.n_steps, scn.plan.freshness_steps)
+    netlog = NetworkLog(out / "network.csv", grid.step, channel=scn.plan.channel is not None, observers=[delivered])
     run_id = options.run_id or f"{scn.name.replace('/', '_')}-{secrets.token_hex(4)}"
     models = {fmus[name]: model for name, model in models_by_name.items()}
     before_loading_fmus()   # a caller's process that exits normally (cosim/exit.py)
@@ -258,7 +260,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                                   "link_messages": netlog.sent, "delivered": netlog.delivered,
                                   "dropped": netlog.dropped},
                         wall_time=wall, steps=steps_done, status=status,
-                        error=None if error is None else (str(error) or type(error).__name__))
+                        error=None if error is None else (str(error) or type(error).__name__),
+                        delivered=delivered)
     # Samples refused because they were not signed with the run's key (network/auth.py).
     summary["intrusions"] = {"dropped": 0, "keys": {}} if driver is None else driver.intrusions.to_json()
     if scn.plan.channel is not None:   # delivered fraction and each cause of loss

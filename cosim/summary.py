@@ -9,6 +9,7 @@ import numpy as np
 
 from fmus.laws import delayed_speed
 from network.schedule import NetworkPlan
+from theory.delivered import DeliveredConnectivity
 from theory.graphs import connected_fraction
 
 
@@ -153,7 +154,8 @@ def summarize(columns: Sequence[str], rows: np.ndarray, vehicles: Sequence[str],
 
 def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_L: float, tau: float,
                     law: str, transient: float, plan: NetworkPlan, step: float, messages: Mapping[str, int],
-                    wall_time: float, steps: int, status: str, error: str | None = None) -> dict:
+                    wall_time: float, steps: int, status: str, error: str | None = None,
+                    delivered: DeliveredConnectivity | None = None) -> dict:
     last = stats.last
     out: dict = {"status": status, "error": error, "steps": steps,
                  "simulated_time": float(last[0]) if stats.count else 0.0,
@@ -180,6 +182,8 @@ def summarize_stats(stats: SeriesStats, vehicles: Sequence[str], *, k: float, v_
     frac = None if getattr(plan, "channel", None) is not None else \
         connected_fraction(plan, list(vehicles), max(n_steps, 1), step)
     out["graph_connected_fraction"] = frac
+    # What the laws had: the graph of neighbours present (a fresh message), from the deliveries.
+    out["delivered_connected_fraction"] = None if delivered is None else delivered.fraction(n_steps)
     out["coordination_decay"] = {
         "measured_rate": stats.decay_rates(),
         # On the paper's path graph with every link switching together, gamma_13 obeys
@@ -207,4 +211,5 @@ def channel_summary(causes: Mapping[str, int]) -> dict:
             "by_cause": named,
             "fraction_by_cause": {c: n / total for c, n in named.items()} if total else {},
             "note": "graph_connected_fraction and predicted_mean_rate are null: the channel, not the links' "
-                    "schedules, decides what is delivered; theory.json's channel gives the link process it implies"}
+                    "schedules, decides what is delivered; theory.json's channel gives the link process it implies, "
+                    "delivered_connected_fraction the graph of fresh messages the laws had"}

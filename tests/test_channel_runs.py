@@ -41,7 +41,16 @@ def test_paper_tdma_in_process_equals_distributed(cpf, tmp_path):
         assert float(r["delivery_time"]) - float(r["send_time"]) == pytest.approx(3.8)
         assert float(r["airtime"]) == pytest.approx(3.2)
         assert float(r["delay"]) == pytest.approx(3.2 + 0.5 + float(r["distance"]) / 1500.0, abs=1e-6)
-    assert json.loads((tmp_path / "local" / "summary.json").read_text())["channel"]["delivered_fraction"] == 1.0
+    summaries = [json.loads((tmp_path / side / "summary.json").read_text()) for side in ("local", "dist")]
+    assert summaries[0]["channel"]["delivered_fraction"] == 1.0
+    # freshness 12 s = the frame: every neighbour present from the step its first packet lands
+    # (auv3 -> auv2 at 11.8 s) to the end: the graph the laws had is connected 1 - 118/1200
+    first_all = max(min(float(r["delivery_time"]) for r in rows if (r["src"], r["dst"]) == link)
+                    for link in {(r["src"], r["dst"]) for r in rows})
+    assert first_all == pytest.approx(11.8)
+    assert summaries[0]["delivered_connected_fraction"] == summaries[1]["delivered_connected_fraction"] \
+        == pytest.approx(1 - 118 / 1200)
+    assert summaries[0]["graph_connected_fraction"] is None
 
 
 def test_age_compensation_changes_the_run_only_when_on(cpf, tmp_path):

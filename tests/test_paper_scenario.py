@@ -107,6 +107,10 @@ def test_network_log_matches_the_schedule(paper_run):
     assert summary["published"] == 3 * 12001 and summary["link_messages"] == len(rows)
     assert summary["delivered"] == sum(r[4] == "delivered" for r in rows)
     assert summary["dropped"] == sum(r[4] == "dropped" for r in rows)
+    # Gate "receive", freshness one step: a neighbour is present exactly while its link is up
+    # (from step 50 on; the first 50 steps are down anyway), so the graph the laws had is the
+    # schedule's: connected 25% of the steps.
+    assert paper_run.summary["delivered_connected_fraction"] == paper_run.summary["graph_connected_fraction"] == 0.25
 
 
 def test_cosim_equals_the_monolithic_run_of_the_same_physics(paper_run, fmu_paths, build_dir, tmp_path):

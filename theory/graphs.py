@@ -12,7 +12,7 @@ one place a run's summary and ``cpf theory`` get "the share of connected steps" 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -155,9 +155,6 @@ def edge_states(plan: NetworkPlan, names: Sequence[str], n_steps: int,
     up -- see ``EDGE_RULE_REASON``; a one-way link is never an edge.  ``rule="either"``: iff
     one is.  Returns (edges as index pairs i < j, bool matrix of shape (n_steps, edges)).
     """
-    index = {name: i for i, name in enumerate(names)}
-    pairs = sorted({(min(index[s], index[d]), max(index[s], index[d])) for s, d in plan.links})
-
     def up(src: str, dst: str) -> np.ndarray | None:
         link = plan.links.get((src, dst))
         if link is None:
@@ -165,6 +162,16 @@ def edge_states(plan: NetworkPlan, names: Sequence[str], n_steps: int,
         is_up = link.schedule.is_up
         return np.fromiter((bool(is_up(k)) for k in range(n_steps)), bool, n_steps)
 
+    return edges_of_links(names, plan.links, up, n_steps, rule)
+
+
+def edges_of_links(names: Sequence[str], links: Iterable[tuple[str, str]],
+                   up: Callable[[str, str], np.ndarray | None], n_steps: int,
+                   rule: EdgeRule) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """The edge rule over directed links whose per-step states `up(src, dst)` gives (None: no
+    such link): (edges as index pairs i < j, bool matrix of shape (n_steps, edges))."""
+    index = {name: i for i, name in enumerate(names)}
+    pairs = sorted({(min(index[s], index[d]), max(index[s], index[d])) for s, d in links})
     edges: list[tuple[int, int]] = []
     states: list[np.ndarray] = []
     for i, j in pairs:
@@ -179,6 +186,14 @@ def edge_states(plan: NetworkPlan, names: Sequence[str], n_steps: int,
         states.append(state)
     matrix = np.stack(states, axis=1) if states else np.zeros((n_steps, 0), dtype=bool)
     return edges, matrix
+
+
+def connected_rows(n: int, edges: Sequence[tuple[int, int]], matrix: np.ndarray) -> np.ndarray:
+    """Per row of an edge-state matrix: is the graph of its present edges connected."""
+    of_row, first_rows = _distinct_rows(matrix)
+    connected = np.array([is_connected(n, [edges[e] for e in np.flatnonzero(matrix[k])]) for k in first_rows],
+                         dtype=bool)
+    return connected[of_row] if len(first_rows) else np.zeros(0, dtype=bool)
 
 
 def _distinct_rows(matrix: np.ndarray) -> tuple[np.ndarray, list[int]]:

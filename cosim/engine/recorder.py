@@ -234,15 +234,17 @@ class NetworkLog:
 
     Records are held and written in blocks (`block` records, or every `flush_seconds`), each
     block formatted column by column (the text repr() gives, as results.csv): a record costs
-    about a quarter of a line formatted on its own."""
+    about a quarter of a line formatted on its own.  `observers` get each block after it is
+    written (theory.delivered.DeliveredConnectivity)."""
 
     def __init__(self, path: Path, step: float, flush_seconds: float = 0.5, *, channel: bool | None = None,
-                 block: int = 4096):
+                 block: int = 4096, observers: Sequence[Callable[[list], None]] = ()):
         self._path, self._flush_seconds = Path(path), flush_seconds
         self._writer: _FlushingWriter | None = None
         self._step = step
         self._channel = channel
         self._block = block
+        self._observers = list(observers)   # each block of records, in send-step order
         self._held: list = []
         self._last_write = time.monotonic()
         self._sent = self._delivered = 0
@@ -293,6 +295,8 @@ class NetworkLog:
             self._causes.update(r.cause for r in held)
         writer.write(network_lines(held, self._step, bool(self._channel)))
         writer.flush()
+        for observe in self._observers:
+            observe(held)
 
     def close(self) -> None:
         try:

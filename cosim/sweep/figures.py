@@ -11,7 +11,8 @@ LABELS = {"measured_rate": "measured decay rate [1/s]",
           "final_coordination_error": "final coordination error (max |gamma_i - gamma_j|)",
           "max_pf_error": "max PF error after the transient [m]",
           "group_speed_error": "final group speed - v_L* [1/s]",
-          "delivered_fraction": "delivered fraction of messages"}
+          "delivered_fraction": "delivered fraction of messages",
+          "connected_fraction": "share of steps with a connected graph of fresh messages"}
 
 
 def _slug(text: str) -> str:

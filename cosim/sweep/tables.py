@@ -11,7 +11,8 @@ from .spec import METRICS
 
 RUN_FIELDS = ("case_id", "seed", "status", "error", "measured_rate", "guaranteed_rate", "section5_rate",
               "predicted_rate", "rate_ratio", "rate_basis", "final_coordination_error", "max_pf_error",
-              "final_group_speed", "v_L_star", "group_speed_error", "delivered_fraction", "wall_time")
+              "final_group_speed", "v_L_star", "group_speed_error", "delivered_fraction",
+              "connected_fraction", "wall_time")
 AGGREGATED = ("measured_rate", "guaranteed_rate", "section5_rate", *METRICS[1:], "final_group_speed")
 
 
@@ -45,6 +46,7 @@ def run_metrics(summary: Mapping, theory: Mapping) -> dict:
         "final_group_speed": group, "v_L_star": v_star,
         "group_speed_error": group - v_star if group is not None and v_star is not None else None,
         "delivered_fraction": delivered / sent if sent else None,
+        "connected_fraction": _finite(summary.get("delivered_connected_fraction")),   # the graph the laws had
         "wall_time": _finite(summary.get("wall_time")),
     }
 
