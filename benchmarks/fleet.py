@@ -34,8 +34,8 @@ def fleet_toml(n: int, stop_time: float, empty: bool, step: float = 0.1) -> str:
 
 # -- where a fleet run's time goes ------------------------------------------------------------
 CATEGORIES = (   # (category, path fragments of the code it covers), first match wins; an FMU runs
-    # its own copy of fmus/ from the extracted FMU's resources/ (cpf_physics/, cpf_auv.py, ...)
-    ("physics", ("fmus/physics/", "resources/cpf_physics/", "numba", "llvmlite")),
+    # its own copy of fmus/ from the extracted FMU's resources/ (cpf_<tag>/physics/, ...)
+    ("physics", ("fmus/physics/", "/physics/", "numba", "llvmlite")),
     ("FMU slaves (Python glue)", ("fmus/cpf_", "fmus/contract", "fmus/laws", "resources/", "pythonfmu")),
     ("FMI calls (cosim.fmi, fmpy)", ("cosim/fmi/", "fmpy")),
     ("network (emulator, Zenoh)", ("network/", "zenoh")),

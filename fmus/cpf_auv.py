@@ -1,6 +1,6 @@
 """AUV + path-following controller as one FMI 2.0 co-simulation FMU (pythonfmu).
 
-A thin wrapper: the physics lives in cpf_physics (fmus/physics in the source tree),
+A thin wrapper: the physics lives in fmus/physics (cpf_<tag>/physics inside the FMU, fmus/bundle.py),
 bundled into the FMU's resources.  Input: the reference speed v_r from coordination.
 The closed loop is integrated in do_step with fixed RK4 sub-steps no longer than
 `internal_step`, landing exactly on the communication point.
@@ -15,11 +15,8 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-try:
-    import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
-except ImportError:  # in the source tree
-    from fmus import physics
-from cpf_fmu_support import (FastRealGetters, boolean_parameter, choice_parameters, guarded, integer_parameter,
+from . import physics  # fmus.physics here, cpf_<tag>.physics in an FMU (fmus/bundle.py)
+from .cpf_fmu_support import (RUNTIME_NEEDS, FastRealGetters, boolean_parameter, choice_parameters, guarded, integer_parameter,
                              list_outputs, real_parameter, register_parameters)
 
 from_params = physics.params
@@ -29,7 +26,8 @@ cl = physics.closed_loop
 class CpfAuv(FastRealGetters, Fmi2Slave):
     author = "cpf-cosim"
     description = ("Underactuated AUV (Ghabcheloo et al. 2009, eqs 7.1-7.2) with the backstepping "
-                   "path-following controller of the appendix; REMUS-100-class parameters")
+                   "path-following controller of the appendix; REMUS-100-class parameters"
+                   + ". " + RUNTIME_NEEDS)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -10,11 +10,8 @@ from __future__ import annotations
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 
-try:
-    import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
-except ImportError:  # in the source tree
-    from fmus import physics
-from cpf_fmu_support import (FastRealGetters, boolean_parameter, guarded, integer_parameter, real_output,
+from . import physics  # fmus.physics here, cpf_<tag>.physics in an FMU (fmus/bundle.py)
+from .cpf_fmu_support import (RUNTIME_NEEDS, FastRealGetters, boolean_parameter, guarded, integer_parameter, real_output,
                              real_parameter)
 
 coordination = physics.coordination
@@ -24,7 +21,8 @@ MAX_NEIGHBOURS = 16  # slots; unused slots stay invalid
 class CpfCoordination(FastRealGetters, Fmi2Slave):
     author = "cpf-cosim"
     description = ("Coordination law of Ghabcheloo et al. 2009 for one vehicle: eq. 5.1, 6.1 "
-                   "(K = k D^-1) or 6.9 (corrected form, see fmus/physics/coordination.py)")
+                   "(K = k D^-1) or 6.9 (corrected form, see fmus/physics/coordination.py)"
+                   + ". " + RUNTIME_NEEDS)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

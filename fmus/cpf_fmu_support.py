@@ -15,6 +15,13 @@ from typing import Callable, Iterable
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
+# What the FMU needs where it runs: its model description and documentation say it, and the
+# shim's ImportError (fmus/bundle.py) repeats it when something is missing.
+RUNTIME_NEEDS = ("Needs on the target: a host process that runs CPython 3.11 or newer (FMPy, libcosimpy, "
+                 "ecospy; a C host must load libpython, e.g. LD_PRELOAD) with numpy >= 1.26 importable "
+                 "(scipy too for waypoint paths); compiled kernels from a C compiler (cc, gcc or $CC) or "
+                 "numba, else the slower pure-Python physics.")
+
 
 def register_parameters(slave, specs: Iterable, prefix: str = "") -> list[str]:
     """Register each ParamSpec as a fixed Real parameter named prefix+name."""

@@ -44,14 +44,10 @@ import math
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-try:
-    import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
-    from cpf_physics import split
-except ImportError:  # in the source tree
-    from fmus import physics
-    from fmus.physics import split
+from . import physics  # fmus.physics here, cpf_<tag>.physics in an FMU (fmus/bundle.py)
+from .physics import split
 import numpy as np
-from cpf_fmu_support import (FastRealGetters, boolean_parameter, choice_parameters, guarded, integer_parameter,
+from .cpf_fmu_support import (RUNTIME_NEEDS, FastRealGetters, boolean_parameter, choice_parameters, guarded, integer_parameter,
                              real_output, real_parameter, register_parameters)
 
 from_params = physics.params
@@ -77,7 +73,8 @@ OUTPUTS = (
 class CpfPathFollower(FastRealGetters, Fmi2Slave):
     author = "cpf-cosim"
     description = ("Backstepping path-following controller of Ghabcheloo et al. 2009 (appendix) for "
-                   "any vehicle of the cpf-cosim interface contract; sampled at the communication step")
+                   "any vehicle of the cpf-cosim interface contract; sampled at the communication step"
+                   + ". " + RUNTIME_NEEDS)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

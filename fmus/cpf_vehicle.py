@@ -23,13 +23,9 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-try:
-    import cpf_physics as physics  # inside the FMU (resources/cpf_physics)
-    from cpf_physics import split
-except ImportError:  # in the source tree
-    from fmus import physics
-    from fmus.physics import split
-from cpf_fmu_support import (FastRealGetters, guarded, integer_parameter, list_outputs, real_parameter,
+from . import physics  # fmus.physics here, cpf_<tag>.physics in an FMU (fmus/bundle.py)
+from .physics import split
+from .cpf_fmu_support import (RUNTIME_NEEDS, FastRealGetters, guarded, integer_parameter, list_outputs, real_parameter,
                              register_parameters)
 
 from_params = physics.params
@@ -42,7 +38,8 @@ _sum = np.add.reduce   # a.sum() without its Python wrapper: the same reduction
 class CpfVehicle(FastRealGetters, Fmi2Slave):
     author = "cpf-cosim"
     description = ("Underactuated AUV dynamics only (Ghabcheloo et al. 2009, eqs 7.1-7.2), "
-                   "REMUS-100-class parameters; satisfies the cpf-cosim vehicle interface contract")
+                   "REMUS-100-class parameters; satisfies the cpf-cosim vehicle interface contract"
+                   + ". " + RUNTIME_NEEDS)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

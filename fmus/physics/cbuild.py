@@ -2,7 +2,7 @@
 
 The shared library lives in $CPF_C_CACHE_DIR if set, else $XDG_CACHE_HOME (or ~/.cache)
 /cpf-cosim/c; then /<hash of the C source, the flags and the machine>/libcpfkernels.so.  The
-source tree and every FMU's bundled copy (`cpf_physics`) carry the same ckernels.c, so they
+source tree and every FMU's bundled copy (`cpf_<tag>/physics`) carry the same ckernels.c, so they
 share one compile.  A build writes a temporary file beside the library and renames it into
 place (atomic on POSIX): processes racing on an empty cache each compile, and every one of
 them loads a complete library.

@@ -4,14 +4,14 @@ The backend (kernels_backend): C (ckernels.c via ckernels.py, cached by cbuild.p
 (kernels.py, cached here) or the readable Python; CPF_KERNELS = c | numba | python chooses.
 
 One folder per user and physics source version, independent of where the package sits:
-the source tree, and every FMU's bundled copy (`cpf_physics`, extracted anywhere), hash to
+the source tree, and every FMU's bundled copy (`cpf_<tag>.physics`, extracted anywhere), hash to
 the same stamp, so they share one compile per machine.  numba names a cache entry by file
 stem, qualname and first line, and keys it by signature, CPU and bytecode hash; the index
 carries the source stamp (here: the hash of every source of this package, so a change in
 any file invalidates all of them).  None of these depend on the package's path; but an entry
 names the module whose globals it uses (numba's environment), and loading it imports that
-module by name, so entries are kept apart per package name: every FMU's copy is
-`cpf_physics` (one compile for all FMU kinds and nodes), the source tree `fmus.physics`.
+module by name, so entries are kept apart per package name: every FMU of one build imports
+`cpf_<tag>.physics` (one compile for all FMU kinds and nodes), the source tree `fmus.physics`.
 
 Folder: $CPF_NUMBA_CACHE_DIR if set, else $NUMBA_CACHE_DIR/cpf-cosim if numba's own cache
 override is set, else $XDG_CACHE_HOME (or ~/.cache)/cpf-cosim/numba; then
@@ -25,7 +25,7 @@ import os
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-FMU_PACKAGE = "cpf_physics"  # the name fmus/build.py bundles the physics under
+PACKAGE = __package__  # fmus.physics in the source tree, cpf_<tag>.physics in an FMU (fmus/bundle.py)
 CACHE_ENV = "CPF_NUMBA_CACHE_DIR"
 # The compiled entry points the FMUs call (fmus/physics/kernels.py); precompile covers them.
 ENTRY_POINTS = ("closed_loop_advance", "closed_loop_outputs", "vehicle_advance", "state_control",
@@ -87,14 +87,14 @@ def cache_root() -> Path:
     return Path(base).expanduser() / "cpf-cosim" / "numba"
 
 
-def cache_dir(package_dir: Path = HERE, package: str = FMU_PACKAGE) -> Path:
+def cache_dir(package_dir: Path = HERE, package: str = PACKAGE) -> Path:
     """The compiled code of the physics sources in package_dir imported as `package`."""
     return cache_root() / source_stamp(package_dir)[:20] / package
 
 
-def is_warm(package_dir: Path = HERE, package: str = FMU_PACKAGE) -> bool:
+def is_warm(package_dir: Path = HERE, package: str = PACKAGE) -> bool:
     """True when running the numba kernels in package_dir (e.g. an extracted FMU's
-    resources/cpf_physics) will not compile: numba is off, or every entry point has a cache
+    resources/cpf_<tag>/physics) will not compile: numba is off, or every entry point has a cache
     index in the shared folder (written when it was compiled)."""
     if not jit_enabled():
         return True

@@ -1,7 +1,7 @@
 """The coordination laws by paper equation number, and the consensus speed under delay.
 
 The one definition, pure Python with no imports: fmus/physics/ is bundled into every FMU
-(as cpf_physics), and the host reads this file through fmus/laws.py without importing the
+(as cpf_<tag>.physics), and the host reads this file through fmus/laws.py without importing the
 jitted physics modules.
 """
 

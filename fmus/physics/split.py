@@ -35,7 +35,7 @@ from .vehicle import N_STATE, euler_to_quat, quat_to_rot, rot_to_euler, vehicle_
 STILL = (0.0, 0.0, 0.0)
 
 # The contract's variables, in order (name, doc [unit]); docs/vehicle-contract.md.
-from fmus.contract import (CONTRACT_INPUT_NAMES, CONTRACT_INPUTS, CONTRACT_OUTPUT_NAMES,  # noqa: E402,F401
+from ..contract import (CONTRACT_INPUT_NAMES, CONTRACT_INPUTS, CONTRACT_OUTPUT_NAMES,  # noqa: E402,F401
                            CONTRACT_OUTPUTS)
 
 # Initial state of the vehicle: the composite AUV's names and defaults, less its target's.
