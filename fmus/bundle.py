@@ -30,22 +30,40 @@ TAG_LENGTH = 12   # hex digits: 48 bits, no collision between builds in practice
 
 SHIM = '''"""pythonfmu's entry module of {model} (cpf-cosim), written by fmus/build.py: the code is in
 the package {package} of this FMU's resources, named after the hash of its sources so that
-FMUs of other builds in the same process keep their own (docs/fmus-in-other-hosts.md)."""
-import sys as _sys
-from pathlib import Path as _Path
+FMUs of other builds in the same process keep their own (docs/fmus-in-other-hosts.md).
 
-_PACKAGE = "{package}"
-_loaded = _sys.modules.get(_PACKAGE)
-if _loaded is not None and not all(_Path(p).is_dir() for p in _loaded.__path__):
-    # a copy from an FMU the host has unloaded (its folder deleted): import ours, the same code
-    for _name in [n for n in _sys.modules if n == _PACKAGE or n.startswith(_PACKAGE + ".")]:
-        del _sys.modules[_name]
-try:
-    from {package}.{module} import {model}
-except ImportError as _exc:
-    _where = "Python " + _sys.version.split()[0] + " at " + _sys.prefix + ", sys.path = " + repr(_sys.path)
-    raise ImportError("{model} (cpf-cosim build {tag}) cannot import " + repr(_exc.name or str(_exc)) + ": "
-                      + str(_exc) + "; looked in " + _where + ". {needs}") from _exc
+pythonfmu imports this module once per process and runs its text again at every
+fmi2Instantiate, with the module's globals and fresh locals, then takes the class from the
+module: so the work is in a function, and its result goes to both.
+"""
+
+
+def _own_code():
+    import importlib
+    import sys
+    from pathlib import Path
+    package = "{package}"
+    loaded = sys.modules.get(package)
+    if loaded is not None and not all(Path(p).is_dir() for p in loaded.__path__):
+        # a copy from an FMU the host has unloaded (its folder deleted): import ours, the same code
+        for name in [n for n in sys.modules if n == package or n.startswith(package + ".")]:
+            del sys.modules[name]
+    try:
+        return importlib.import_module(package + ".{module}").{model}
+    except ImportError as exc:
+        where = "Python " + sys.version.split()[0] + " at " + sys.prefix + ", sys.path = " + repr(sys.path)
+        said = ("{model} (cpf-cosim build {tag}) cannot import " + repr(exc.name or str(exc)) + ": " + str(exc)
+                + "; looked in " + where + ". {needs}")
+        print(said, file=sys.stderr, flush=True)   # also for hosts that drop an FMU's log (Ecos 0.7.2)
+        raise ImportError(said) from exc
+
+
+{model} = _own_code()
+globals()["{model}"] = {model}
+# pythonfmu 0.7.0's findClass ends with Py_DECREF on the module's dict, a borrowed reference
+# (PyModule_GetDict): one reference lost per instantiation, and the dict freed at the third.
+# Each run of this text hands one back.
+globals().setdefault("_references_lost_to_findClass", []).append(globals())
 '''
 
 

@@ -43,14 +43,16 @@ def _step_ns(step: float) -> int:
 
 def _seed_numba_cache(seed_dir: str | None) -> int:
     """libcosim unpacks every FMU into a fresh /tmp/libcosim_* folder, so numba's on-disk cache
-    (kept beside the bundled sources, resources/cpf_physics/__pycache__) would start cold on
+    (kept beside the bundled sources, resources/cpf_<tag>/physics/__pycache__) would start cold on
     every run (~30 s). The FMU's Python modules are imported at fmi2Instantiate, but numba
     compiles (or loads from the cache) only at the first call, in initialisation: copying a
     warm cache in between makes libcosim's run load the machine code the fmpy run compiled.
     Only the load time changes: numba recompiles when the cache does not fit."""
-    if not seed_dir or "cpf_physics" not in sys.modules:
+    from fmus import bundle
+    physics = f"{bundle.package_name()}.physics"
+    if not seed_dir or physics not in sys.modules:
         return 0
-    target = Path(sys.modules["cpf_physics"].__file__).parent / "__pycache__"
+    target = Path(sys.modules[physics].__file__).parent / "__pycache__"
     target.mkdir(exist_ok=True)
     copied = 0
     for f in Path(seed_dir).glob("*.nb[ic]"):
@@ -171,6 +173,8 @@ if __name__ == "__main__" and len(sys.argv) == 4 and sys.argv[1] == "--libcosim-
 # Tests
 # ----------------------------------------------------------------------------------------
 import pytest  # noqa: E402  (not needed by the worker)
+
+from fmus import bundle  # noqa: E402
 
 
 def run_in_fmpy(model, step: float, n_steps: int, start: Mapping[str, object], outputs: Sequence[str],
@@ -308,7 +312,7 @@ def test_auv_same_numbers_in_libcosim_and_fmpy(models, tmp_path):
     start = {**real_start, "pf_type": 2}
     on_grid = run_in_fmpy(model, STEP, N_STEPS, start, AUV_COMPARED, libcosim_time_grid=True, name="auv_grid")
     plain = run_in_fmpy(model, STEP, N_STEPS, start, AUV_COMPARED, libcosim_time_grid=False, name="auv_kh")
-    seed = model.unzip_dir / "resources" / "cpf_physics" / "__pycache__"
+    seed = model.unzip_dir / "resources" / bundle.package_name() / "physics" / "__pycache__"
     [lc] = libcosim(tmp_path, [dict(fmu_path=str(model.path), step=STEP, n_steps=N_STEPS,
                                     real_start=real_start, int_start={"pf_type": 2}, bool_start={},
                                     outputs=AUV_COMPARED, numba_cache_seed=str(seed))])

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from fmus import bundle
 from fmus.physics import jit_cache
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +25,7 @@ def cache_files(folder: Path) -> dict[str, int]:
 
 
 def test_cache_folder_is_keyed_by_sources_not_by_place(tmp_path, monkeypatch) -> None:
-    copy = tmp_path / "elsewhere" / "cpf_physics"
+    copy = tmp_path / "elsewhere" / "physics"
     shutil.copytree(jit_cache.HERE, copy, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setenv(jit_cache.CACHE_ENV, str(tmp_path / "numba"))
     assert jit_cache.cache_dir(copy) == jit_cache.cache_dir()
@@ -58,9 +59,9 @@ def test_second_run_of_a_fresh_build_compiles_nothing(tmp_path, monkeypatch) -> 
     run(1)
     first = cache_files(cache)
     extracted = tmp_path / "build" / "extracted"
-    auv = next(extracted.glob("CpfAuv-*")) / "resources" / "cpf_physics"
+    auv = next(extracted.glob("CpfAuv-*")) / "resources" / bundle.package_name() / "physics"
     assert any(Path(f).suffix == ".nbc" for f in first)  # it compiled, into the shared folder
     assert not list(extracted.rglob("*.nbi"))
-    assert all(Path(f).is_relative_to(jit_cache.cache_dir(auv)) for f in first)
+    assert all(Path(f).is_relative_to(jit_cache.cache_dir(auv, f"{bundle.package_name()}.physics")) for f in first)
     run(2)
     assert cache_files(cache) == first
