@@ -162,6 +162,26 @@ def _cmd_theory(args) -> int:
     return 0
 
 
+def _cmd_export_ssp(args) -> int:
+    from .check import fmu_error_line
+    from .fmi import FmuError
+    from .peers.direct import scenario_direct_system
+    from .scenario import ScenarioError
+    from .ssp import DIRECT_NOTE, write_ssp
+    try:
+        system, _ = scenario_direct_system(Path(args.scenario), args.build_dir, tuple(args.set))
+    except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
+        print(f"cpf export-ssp: {exc}", file=sys.stderr)
+        return 2
+    except FmuError as exc:
+        print(f"cpf export-ssp: {args.scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}')", file=sys.stderr)
+        return 2
+    out = write_ssp(system, Path(args.out))
+    print(f"cpf export-ssp: {out}: {len(system.instances)} FMU instances, {len(system.connections)} connections; "
+          f"{DIRECT_NOTE}; communication step {system.step!r} s", file=sys.stderr)
+    return 0
+
+
 def _cmd_node(args) -> int:
     from .engine.node import NodeOptions, serve
     return serve(NodeOptions(tuple(args.connect), args.run_id, args.name, args.build_dir, listen=tuple(args.listen),
@@ -290,6 +310,15 @@ def _add_schema_parser(sub) -> None:
     sc.set_defaults(fn=_cmd_schema)
 
 
+def _add_export_ssp_parser(sub) -> None:
+    e = sub.add_parser("export-ssp", help="write a scenario's FMUs and connections as an SSP 1.0 package "
+                                          "(the network replaced by direct connections)")
+    e.add_argument("scenario")
+    e.add_argument("--out", required=True, help="the .ssp file to write")
+    e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    e.set_defaults(fn=_cmd_export_ssp)
+
+
 def _add_theory_parser(sub) -> None:
     t = sub.add_parser("theory", help="what the paper's analysis says about a scenario (alpha, T0, UCM, theorems)")
     t.add_argument("scenario")
@@ -343,7 +372,7 @@ def _add_animate_parser(sub) -> None:
 
 # In the order `cpf --help` lists them.
 _SUBCOMMANDS = (_add_build_parser, _add_run_parser, _add_node_parser, _add_check_fmu_parser, _add_schema_parser,
-                _add_theory_parser, _add_monitor_parser, _add_sweep_parser, _add_plot_parser, _add_animate_parser)
+                _add_theory_parser, _add_export_ssp_parser, _add_monitor_parser, _add_sweep_parser, _add_plot_parser, _add_animate_parser)
 
 
 def parser() -> argparse.ArgumentParser:

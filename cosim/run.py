@@ -164,12 +164,16 @@ def _driver(scn, system, grid: StepGrid, placement, models, recorder, netlog, ru
         network = InProcessNetwork(run_id, scn.plan, netlog, sessions=options.network_sessions)
         try:
             return InProcessDriver(system, MasterOptions(step=grid.step, stop_time=scn.stop_time,
-                                                         extract_dir=extract_dir, progress=options.progress),
+                                                         extract_dir=extract_dir, progress=options.progress,
+                                                         coupling=scn.coupling),
                                    network, recorder, models)
         except BaseException:
             network.close()
             raise
     from .engine.distributed import DistributedMaster
+    if scn.coupling != "gauss-seidel":
+        raise ValueError(f"{scn.source}: run.coupling = {scn.coupling!r} runs in one process only (a distributed "
+                         f"run's nodes follow the whole system's Gauss-Seidel order); drop --deployment/--nodes")
     return DistributedMaster(run_id, system, placement[1], scn.plan, netlog, recorder,
                              grid, options.distributed, build_dir=options.build_dir, progress=options.progress,
                              freshness_steps=scn.plan.freshness_steps)

@@ -56,6 +56,7 @@ class Scenario:
     raw: Mapping[str, Any]
     split: Mapping[str, "SplitVehicle"] = field(default_factory=dict)  # vehicles with their own dynamics FMU
     age_compensation: bool = False   # [coordination] age_compensation
+    coupling: str = "gauss-seidel"   # [run] coupling: the master's order (cosim.engine.master.COUPLINGS)
 
 
 @dataclass(frozen=True)
@@ -156,7 +157,7 @@ def _scenario(source: Path, cfg: ScenarioFile, raw: Mapping[str, Any], catalog: 
     vehicles, split = _vehicles(cfg, catalog, source, parts.step)
     return Scenario(source, parts.name, run.stop_time, parts.step, run.transient, tuple(record),
                     coord.law, parts.k, coord.v_L, parts.tau, raw.get("network", {"topology": []}), parts.plan,
-                    vehicles, raw, split, coord.age_compensation)
+                    vehicles, raw, split, coord.age_compensation, run.coupling)
 
 
 def _positive(value: float, path: str) -> float:

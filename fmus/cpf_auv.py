@@ -59,6 +59,9 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
 
     @guarded
     def exit_initialization_mode(self):
+        super().exit_initialization_mode()
+
+    def start(self) -> None:
         setup = cl.auv_setup({n: getattr(self, n) for n in self._setup_names})
         self._setup, self._y = setup, setup.y0
         self._out = cl.outputs(self._y, self.v_r, setup)

@@ -68,6 +68,7 @@ class CpfCoordination(FastRealGetters, Fmi2Slave):
 
     @guarded
     def exit_initialization_mode(self):
+        super().exit_initialization_mode()
         if self.law not in coordination.LAWS.values():
             raise ValueError(f"law: expected one of 51, 61, 69 (eqs 5.1, 6.1, 6.9), got {self.law}")
 

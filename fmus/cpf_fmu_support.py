@@ -91,8 +91,28 @@ class FastRealGetters:
         super().__init__(**kwargs)
         self._get_plans: dict[tuple, Callable[[], list]] = {}   # value references -> reader
         self._set_plans: dict[tuple, list[Callable]] = {}       # value references -> setters
+        self._initializing = False
+
+    # Outputs are valid in initialization mode too: hosts that propagate start values through
+    # feed-through before the first step (libcosim, Ecos) read them there.  A slave's
+    # `start()` sets its state and outputs from the parameters and inputs set so far; it runs
+    # at every read in initialization mode and once more at its exit.
+    def enter_initialization_mode(self):
+        self._initializing = True
+
+    def exit_initialization_mode(self):
+        self._initializing = False
+        self.start()
+
+    def start(self) -> None:
+        """Set the state and outputs from the parameters and inputs (a slave with a state)."""
 
     def get_real(self, vrs):
+        if self._initializing:
+            try:
+                self.start()
+            except Exception:   # parameters still incomplete: exit_initialization_mode says why
+                pass
         key = tuple(vrs)
         plan = self._get_plans.get(key)
         if plan is None:

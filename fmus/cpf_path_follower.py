@@ -149,6 +149,9 @@ class CpfPathFollower(FastRealGetters, Fmi2Slave):
 
     @guarded
     def exit_initialization_mode(self):
+        super().exit_initialization_mode()
+
+    def start(self) -> None:
         # auv_setup packs the same names as CpfAuv's (defaults for the vehicle's own initial
         # attitude and velocities, which only CpfAuv integrates) and gives gamma(0), eta(0).
         setup = cl.auv_setup({n: getattr(self, n) for n in self._setup_names})

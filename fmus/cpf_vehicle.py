@@ -62,6 +62,9 @@ class CpfVehicle(FastRealGetters, Fmi2Slave):
 
     @guarded
     def exit_initialization_mode(self):
+        super().exit_initialization_mode()
+
+    def start(self) -> None:
         self._x, self._vp, self._internal_step = split.vehicle_setup({n: getattr(self, n) for n in self._setup_names})
         self._current = env.current_spec({n: getattr(self, n) for n in self._current_names})
         self._speed, self._direction, self._k = self._current.speed, self._current.direction, 0

@@ -100,7 +100,7 @@ class ZeroDelayNetwork:
         return {r: {src: (v, step) for src, v in values.items() if src != r} for r in self.receivers}
 
 
-def make_master(system: System, stop: float, network=None, trace=None):
+def make_master(system: System, stop: float, network=None, trace=None, coupling: str = "gauss-seidel"):
     log: list = []
     fakes: dict[str, Fake] = {}
 
@@ -108,7 +108,8 @@ def make_master(system: System, stop: float, network=None, trace=None):
         fakes[spec.name] = Fake(spec, log)
         return fakes[spec.name]
     rows = Rows(log)
-    options = MasterOptions(step=H, stop_time=stop, extract_dir=Path("unused"), progress=False, trace=trace)
+    options = MasterOptions(step=H, stop_time=stop, extract_dir=Path("unused"), progress=False, trace=trace,
+                            coupling=coupling)
     master = Master(system, options, network(log) if network else None, rows, instances=factory)
     return master, fakes, rows, log
 
@@ -167,6 +168,30 @@ def test_order_of_one_macro_step_with_fakes():
     assert log.index(("bool", "d", {"net_valid": True})) < next(i for i, e in enumerate(log) if e[:2] == ("set", "d"))
     # t_N is recorded, not stepped
     assert log[-1] == ("record", 0.5) and master.steps_done == 5 and len(rows.rows) == 6
+
+
+def test_jacobi_coupling_reads_every_output_first_after_a_gauss_seidel_step_0():
+    """coupling = "jacobi" (libcosim's and Ecos's order): from step 1 every output is read at
+    the start and every input set after; step 0 propagates through feed-through as before."""
+    events = []
+    master, fakes, rows, log = make_master(chain_system(), 0.5, network_factory, coupling="jacobi",
+                                           trace=lambda e, n, k: events.append((e, n, k)))
+    master.setup()
+    master.run()
+    assert [(e, n) for e, n, k in events if k == 0][:9] == [
+        ("read", "d"), ("read", "a"), ("exchange", "network"), ("receive", "d"),
+        ("set", "b"), ("read", "b"), ("set", "c"), ("read", "c"), ("set", "d")]
+    step2 = [(e, n) for e, n, k in events if k == 2]
+    assert sorted(step2[:4]) == [("read", n) for n in "abcd"]     # every output, in instance order
+    assert step2[4:] == [("exchange", "network"), ("receive", "d"), ("set", "b"), ("set", "c"), ("set", "d"),
+                         ("step", "d"), ("step", "c"), ("step", "b"), ("step", "a")]
+    # a is constant, so b = 2 a and c = b + 1 hold in every row, read a step late or not
+    assert all((a, b, c) == (1.0, 2.0, 3.0) for _, a, b, c, _ in rows.rows)
+
+
+def test_an_unknown_coupling_is_refused() -> None:
+    with pytest.raises(ValueError, match="coupling: expected one of gauss-seidel, jacobi"):
+        MasterOptions(step=H, stop_time=1.0, extract_dir=Path("unused"), coupling="seidel")
 
 
 def test_gauss_seidel_for_feedthrough_jacobi_for_the_rest():

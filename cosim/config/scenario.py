@@ -31,6 +31,10 @@ class Run(Table):
     step: Finite = Field(description="s, the communication step h")
     transient: Finite = Field(0.0, description="s after which the summary takes the PF error bound")
     record: shaped_list(Text, "a list of AUV output names") | None = None  # type: ignore[valid-type]
+    coupling: Literal["gauss-seidel", "jacobi"] = Field(
+        "gauss-seidel", description="gauss-seidel: a feed-through output (v_r) is read after its inputs of the "
+                                    "step are set; jacobi: every output at the start of the step, as libcosim and "
+                                    "Ecos do (docs/other-masters.md)")
 
 
 class Coordination(Table):

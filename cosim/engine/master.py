@@ -100,6 +100,14 @@ class Signals(Protocol):
         ...
 
 
+# The order of a step.  gauss-seidel: state outputs are read, then the feed-through instances
+# in feed-through order (inputs set, outputs read), then the rest's inputs set.  jacobi: every
+# output is read at the start of the step, then every input set, as libcosim's and Ecos's fixed-
+# step algorithms do; a feed-through output then answers the inputs of the step before.  Step 0
+# is Gauss-Seidel in both: the hosts propagate initial values through feed-through outputs too.
+COUPLINGS = ("gauss-seidel", "jacobi")
+
+
 @dataclass(frozen=True)
 class MasterOptions:
     step: float                      # communication step h, s
@@ -107,6 +115,11 @@ class MasterOptions:
     extract_dir: Path                # where FMUs are unpacked (persistent)
     progress: bool = True
     trace: Callable[[str, str, int], None] | None = None   # (event, instance, step): for tests
+    coupling: str = "gauss-seidel"   # one of COUPLINGS
+
+    def __post_init__(self) -> None:
+        if self.coupling not in COUPLINGS:
+            raise ValueError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
 
 
 class Master:
@@ -187,8 +200,14 @@ class Master:
         # Instances whose every output passes inputs through are read only after their inputs
         # are set; those with state outputs too (gamma of a path follower) also at the start.
         all_through = {s.name for s in sys_.instances if s.feedthrough and s.feedthrough_outputs is None}
+        every_read = self._reads
         self._reads = [r for r in self._reads if r[0] not in all_through]
         self._jacobi = [n for n in inst if n not in ft and n in self._inputs]
+        # (reads at the start, feed-through order, their reads, instances set after): step 0, then the rest
+        self._plan_first = (self._reads, self._ft_order, self._ft_reads, self._jacobi)
+        self._plan = self._plan_first
+        if self.options.coupling == "jacobi":
+            self._plan = (every_read, [], {}, [n for n in inst if n in self._inputs])
         self._wire_network()
         self._record_row = _picker([0, *(self._slot[key] for key in sys_.record)])
         self._do_steps = [(name, i.do_step) for name, i in inst.items()]
@@ -296,7 +315,8 @@ class Master:
         t = k * h
         self._k = k
         vals[0] = t
-        for name, variables, getter, start, end in self._reads:   # _read, inlined
+        reads, ft_order, ft_reads, set_after = self._plan if k else self._plan_first
+        for name, variables, getter, start, end in reads:   # _read, inlined
             values = getter()[:]
             if not isfinite(sum(values)):
                 self._not_finite(name, variables, values, "output")
@@ -329,20 +349,20 @@ class Master:
                 if trace:
                     trace("receive", name, k)
         imports_of, exports_after = self._imports_of, self._exports_after
-        for name in self._ft_order:
+        for name in ft_order:
             if imports_of and name in imports_of:
                 self._import(k, name)
             if name in self._inputs:
                 self._set_inputs(name)
                 if trace:
                     trace("set", name, k)
-            if name in self._ft_reads:
-                self._read(*self._ft_reads[name])
+            if name in ft_reads:
+                self._read(*ft_reads[name])
                 if trace:
                     trace("read", name, k)
             if exports_after and name in exports_after:
                 self._export(k, *exports_after[name])
-        for name in self._jacobi:
+        for name in set_after:
             if imports_of and name in imports_of:
                 self._import(k, name)
             self._set_inputs(name)
