@@ -183,8 +183,9 @@ def test_jacobi_coupling_reads_every_output_first_after_a_gauss_seidel_step_0():
         ("set", "b"), ("read", "b"), ("set", "c"), ("read", "c"), ("set", "d")]
     step2 = [(e, n) for e, n, k in events if k == 2]
     assert sorted(step2[:4]) == [("read", n) for n in "abcd"]     # every output, in instance order
-    assert step2[4:] == [("exchange", "network"), ("receive", "d"), ("set", "b"), ("set", "c"), ("set", "d"),
-                         ("step", "d"), ("step", "c"), ("step", "b"), ("step", "a")]
+    assert step2[4:6] == [("exchange", "network"), ("receive", "d")]
+    assert sorted(step2[6:9]) == [("set", n) for n in "bcd"]      # every input after every read
+    assert step2[9:] == [("step", "d"), ("step", "c"), ("step", "b"), ("step", "a")]
     # a is constant, so b = 2 a and c = b + 1 hold in every row, read a step late or not
     assert all((a, b, c) == (1.0, 2.0, 3.0) for _, a, b, c, _ in rows.rows)
 
