@@ -1,10 +1,11 @@
-"""SSP 1.0 export: a scenario's FMUs and connections as one .ssp package (docs/ssp.md).
+"""SSP 1.0 export: a scenario's FMUs and connections as one .ssp package (docs/other-masters.md).
 
 The package holds SystemStructure.ssd and the FMUs under resources/.  The network is replaced
 by direct connections (cosim.peers.direct: links always up, no delay); the .ssd says so in
 the system's description, and `cpf export-ssp` on stderr.  Start values go in an inline
 parameter set per component (ssd:ParameterValues holding an ssv:ParameterSet); every
-connected or valued variable has a connector of its FMU causality and type.  The step size
+connected, valued or recorded variable (what `cpf run` records) has a connector of its FMU
+causality and type.  The step size
 is not part of SSP 1.0: the description names it, and a master is given it when it loads
 the package (libcosim's from_ssp_file, Ecos's EcosSimulation both take one).
 """
@@ -56,6 +57,7 @@ def ssd_tree(system: DirectSystem, sources: dict[str, str]) -> ET.ElementTree:
                                                               "type": FMU_MIME})
         used = [c.src_var for c in system.connections if c.src == inst.name]
         used += [c.dst_var for c in system.connections if c.dst == inst.name] + list(inst.start)
+        used += [var for name, var in system.record if name == inst.name]   # what a host may want to record
         connectors = ET.SubElement(comp, _q(SSD, "Connectors"))
         for name in dict.fromkeys(used):
             conn = ET.SubElement(connectors, _q(SSD, "Connector"), {"name": name, "kind": KINDS[causality[name]]})
