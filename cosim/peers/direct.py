@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..engine.system import Connection, System
+from ..engine.system import Connection, InstanceSpec, System
 
 FMI_TYPES = ("Real", "Integer", "Boolean", "String")
 
@@ -31,6 +31,7 @@ class DirectInstance:
     name: str
     fmu: Path
     start: Mapping[str, tuple[str, Any]] = field(default_factory=dict)   # variable -> (FMI type, value)
+    feedthrough: bool = False   # outputs answer inputs at once (our master's order needs it)
 
 
 @dataclass(frozen=True)
@@ -68,9 +69,17 @@ def direct_system(name: str, step: float, stop_time: float, system: System) -> D
             start[sub.instance][slot[2]] = True          # valid: the link is always up
             if len(slot) == 4 and slot[3] is not None:
                 start[sub.instance][slot[3]] = 0.0       # age: a direct connection is never late
-    instances = tuple(DirectInstance(spec.name, Path(spec.fmu), _typed(Path(spec.fmu), start[spec.name]))
-                      for spec in system.instances)
+    instances = tuple(DirectInstance(spec.name, Path(spec.fmu), _typed(Path(spec.fmu), start[spec.name]),
+                                     spec.feedthrough) for spec in system.instances)
     return DirectSystem(name, step, stop_time, instances, tuple(connections), tuple(system.record))
+
+
+def as_system(direct: DirectSystem) -> System:
+    """The direct system for our own master, with no network: with coupling = "jacobi" it
+    flies as libcosim and Ecos fly it (benchmarks/peers.py times the three)."""
+    instances = tuple(InstanceSpec(i.name, i.fmu, {n: v for n, (_, v) in i.start.items()}, feedthrough=i.feedthrough)
+                      for i in direct.instances)
+    return System(instances, direct.connections, record=direct.record)
 
 
 def _typed(fmu: Path, values: Mapping[str, Any]) -> dict[str, tuple[str, Any]]:

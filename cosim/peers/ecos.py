@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import sys
+import time
 from pathlib import Path
 from types import ModuleType
 
@@ -30,9 +31,12 @@ def import_ecospy() -> ModuleType:
     return ecospy
 
 
-def run(source: "DirectSystem | Path", record: list[tuple[str, str]], step: float, n_steps: int) -> dict:
+def run(source: "DirectSystem | Path", record: list[tuple[str, str]], step: float, n_steps: int,
+        timing: dict | None = None) -> dict:
     """Run a direct system (or an .ssp package) in Ecos for `n_steps` of `step`; returns
-    "instance.variable" -> the n_steps + 1 values of a recorded Real (row 0 after init)."""
+    "instance.variable" -> the n_steps + 1 values of a recorded Real (row 0 after init).
+    `timing` gets "steps_s": the seconds of steps 2..n_steps, each with its reads of `record`
+    (ecospy's get_real, one ctypes call a value)."""
     from .direct import DirectSystem
     ecospy = import_ecospy()
     ecospy.EcosLib.set_log_level("warn")
@@ -47,9 +51,14 @@ def run(source: "DirectSystem | Path", record: list[tuple[str, str]], step: floa
         raise RuntimeError(f"Ecos cannot initialise {source}: {ecospy.EcosLib.get_last_error()}")
     names = [f"{inst}::{var}" for inst, var in record]
     rows = [[sim.get_real(n) for n in names]]
-    for _ in range(n_steps):
+    started = None
+    for k in range(n_steps):
         sim.step(1)
         rows.append([sim.get_real(n) for n in names])
+        if k == 0:
+            started = time.perf_counter()
+    if timing is not None and started is not None:
+        timing["steps_s"] = time.perf_counter() - started
     sim.terminate()
     sim.free()
     if structure is not None:

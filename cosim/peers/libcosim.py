@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes
+import time
 from pathlib import Path
 
 NS_PER_S = 1_000_000_000
@@ -15,10 +16,11 @@ def step_ns(step: float) -> int:
     return ns
 
 
-def run(source, record: list[tuple[str, str]], step: float, n_steps: int) -> dict:
+def run(source, record: list[tuple[str, str]], step: float, n_steps: int, timing: dict | None = None) -> dict:
     """Run a direct system (cosim.peers.direct) or an .ssp package in libcosim's fixed-step
     master for `n_steps` of `step`; returns "instance.variable" -> the n_steps + 1 values of a
-    recorded Real (row 0 after initialisation)."""
+    recorded Real (row 0 after initialisation).  `timing` gets "steps_s": the seconds of steps
+    2..n_steps (the first also initialises), recording by libcosim's observer included."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -40,9 +42,14 @@ def run(source, record: list[tuple[str, str]], step: float, n_steps: int) -> dic
     ex.add_observer(series)
     for inst, var in record:
         series.start_time_series(index[inst], refs[inst][var], CosimVariableType.REAL)
+    started = None
     for k in range(n_steps):
         if not ex.step():
             raise RuntimeError(f"libcosim step {k}: {get_last_error_message()}")
+        if k == 0:
+            started = time.perf_counter()
+    if timing is not None and started is not None:
+        timing["steps_s"] = time.perf_counter() - started
     out = {f"{inst}.{var}": _samples(series, index[inst], refs[inst][var], n_steps + 1) for inst, var in record}
     del series, ex, keep
     return out
