@@ -70,6 +70,9 @@ def _cmd_run(args) -> int:
         pairs = {p: x for p, x in s["final_coordination_errors"].items() if p.startswith(first + "-")}
         print("final coordination errors: " + ", ".join(f"{p} {x:.3e}" for p, x in pairs.items())
               + f" (max over all pairs {s['max_final_coordination_error']:.3e})")
+    if "terminated" in s:
+        ended = s["terminated"]
+        print(f"terminated by FMU instance '{ended['instance']}' at t = {ended['time']:.9g} s: {ended['reason']}")
     if args.animate and outcome.error is None:   # animation.gif in the run folder
         from .animate import animate_run
         print(f"animation: {animate_run(outcome.out_dir)}")

@@ -241,6 +241,8 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         meta.update(run_id=run_id, zenoh_endpoint=driver.endpoint, **driver.describe())
         (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         _drive(driver)
+        if getattr(driver, "terminated", None) is not None:   # an FMU ended the run: every row kept
+            status = "terminated"
     except KeyboardInterrupt as exc:
         status, error = "interrupted", exc
     except Exception as exc:  # FMU failure, network timeout, node failure...: keep what we have
@@ -266,6 +268,9 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                         wall_time=wall, steps=steps_done, status=status,
                         error=None if error is None else (str(error) or type(error).__name__),
                         delivered=delivered)
+    ended = getattr(driver, "terminated", None) if status == "terminated" else None
+    if ended is not None:
+        summary["terminated"] = {"instance": ended.instance, "time": ended.reached, "reason": ended.what}
     # Samples refused because they were not signed with the run's key (network/auth.py).
     summary["intrusions"] = {"dropped": 0, "keys": {}} if driver is None else driver.intrusions.to_json()
     if scn.plan.channel is not None:   # delivered fraction and each cause of loss

@@ -61,6 +61,10 @@ class Fake:
             self.log.append(("set", self.name, dict(zip(names, values))))
         return write
 
+    value_setter = real_setter
+
+    value_getter = real_getter   # the fakes' values are all numbers
+
     def boolean_setter(self, names):
         def write(values):
             self.flags.update(zip(names, values))

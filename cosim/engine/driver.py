@@ -25,6 +25,7 @@ class Driver(Protocol):
     steps_done: int       # completed macro steps (doSteps), up to date after run() raised
     last_exchanged: int   # last step whose values went to the network (-1: none)
     intrusions: Intrusions   # samples refused: not signed with the run key (network/auth.py)
+    terminated: object    # an FMU's request to end the run (cosim.fmi.FmuTerminated), or None
 
     def describe(self) -> Mapping[str, object]:
         """What run.json says about where the run happens, besides the endpoint."""
@@ -68,6 +69,10 @@ class InProcessDriver:
     @property
     def steps_done(self) -> int:
         return self.master.steps_done
+
+    @property
+    def terminated(self):
+        return self.master.terminated
 
     @property
     def last_exchanged(self) -> int:

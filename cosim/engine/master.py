@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Protocol, Sequence
 
-from ..fmi import FmuError, FmuInstance, ModelInfo, instantiate, load_model
+from ..fmi import FmuError, FmuInstance, FmuTerminated, ModelInfo, instantiate, load_model
 from .grid import StepGrid
 from .system import InstanceSpec, RemoteGroup, System, feedthrough_order
 
@@ -136,6 +136,7 @@ class Master:
         self.n_steps = self.grid.n_steps
         self.steps_done = 0
         self.last_exchanged = -1  # last step whose values went to the network
+        self.terminated: FmuTerminated | None = None   # an FMU asked to end the simulation
         self._stop_requested = False
         self.instances: dict[str, FmuInstance] = {}
         self._make = instances or fmu_factory(options.extract_dir, models)
@@ -170,7 +171,7 @@ class Master:
             if needed[name]:
                 start = len(self._vals)
                 self._place([(name, var) for var in needed[name]])
-                self._reads.append((name, needed[name], inst[name].real_getter(needed[name]), start, len(self._vals)))
+                self._reads.append((name, needed[name], inst[name].value_getter(needed[name]), start, len(self._vals)))
         self._specs = {spec.name: spec for spec in sys_.instances}
         self._k = 0
         self._ft_order = feedthrough_order(sys_)
@@ -187,7 +188,7 @@ class Master:
             if not conns and not slots:
                 continue
             aged = sub.aged if sub else ()
-            setter = inst[name].real_setter([c.dst_var for c in conns] + [s[1] for s in slots] + [a for _, a in aged])
+            setter = inst[name].value_setter([c.dst_var for c in conns] + [s[1] for s in slots] + [a for _, a in aged])
             affine = [(c.scale, c.offset) for c in conns]
             self._set_names[name] = ([(c.dst_var, f"{c.src}.{c.src_var}") for c in conns]
                                      + [(s[1], f"node {s[0]} over the network") for s in slots]
@@ -369,12 +370,23 @@ class Master:
             if trace:
                 trace("set", name, k)
         self.recorder.append(self._record_row(vals))
-        if k == self.n_steps:
+        if k == self.n_steps or self.terminated is not None:
             return
         for name, do_step in self._do_steps:
-            do_step(t, h)
+            try:
+                do_step(t, h)
+            except FmuTerminated as exc:   # the others still step, so the row at t_(k+1) is whole
+                self.terminated = self.terminated or exc
             if trace:
                 trace("step", name, k)
+
+    def _end_early(self, k: int) -> None:
+        """An FMU ended the simulation in step k: the row at t_(k+1) too, when its state got there."""
+        t_next = (k + 1) * self.options.step
+        if self.terminated.reached >= t_next - 1e-9 * max(1.0, abs(t_next)):
+            self.step_once(k + 1)   # reads, records; no doStep (terminated)
+        else:
+            self.steps_done = k
 
     def request_stop(self) -> None:
         """Ask the loop to stop at the next step boundary (safe from a signal handler)."""
@@ -393,6 +405,9 @@ class Master:
                     raise KeyboardInterrupt(f"interrupted at t = {k * self.options.step:.6g} s (step {k})")
                 self.step_once(k)
                 self.steps_done = k if k == self.n_steps else k + 1
+                if self.terminated is not None:
+                    self._end_early(k)
+                    break
                 if progress is not None and k % 100 == 0:
                     progress.update(min(100, self.n_steps - progress.n))
         finally:

@@ -313,6 +313,8 @@ def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, ses
             if not 0 <= k <= grid.n_steps:
                 raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
             master.step_once(k)
+            if master.terminated is not None:   # a distributed run does not end early (yet): a failure
+                raise master.terminated
         except Exception as exc:  # the FMU's error, with its name, time and log
             reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 1) + str(exc).encode()))
             say(f"failed at step {k}: {exc}")

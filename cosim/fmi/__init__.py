@@ -13,11 +13,11 @@ Kind choice: an FMU that has both kinds runs as co-simulation unless `load_model
 from .description import (KIND_NAMES, FmuDescription, Variable, check_causality, kind_label,
                           missing_variable_message, nearest_names, read_fmu)
 from .factory import instantiate
-from .instance import FmuError, FmuInstance
+from .instance import FmuError, FmuInstance, FmuTerminated
 from .integrators import INTEGRATOR_KEYS, INTERNAL_STEP, IntegratorOptions
 from .loading import SUPPORTED, ModelInfo, check_binary, choose_kind, load_model
 
 __all__ = ["KIND_NAMES", "SUPPORTED", "INTEGRATOR_KEYS", "INTERNAL_STEP", "FmuDescription", "FmuError",
-           "FmuInstance", "IntegratorOptions", "ModelInfo", "Variable", "check_binary", "check_causality",
+           "FmuInstance", "FmuTerminated", "IntegratorOptions", "ModelInfo", "Variable", "check_binary", "check_causality",
            "choose_kind", "instantiate", "kind_label", "load_model", "missing_variable_message",
            "nearest_names", "read_fmu"]

@@ -15,15 +15,21 @@ import numpy as np
 from ctypes import c_double
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-from .instance import FmuError, InstanceBase
+from .instance import FmuError, FmuTerminated, InstanceBase
 from .integrators import INTEGRATOR_KEYS, IntegrationError, IntegratorOptions, make_integrator
 from .loading import ModelInfo
 from .log import LOG, status_name
 
 
+def _to_int(value: float) -> int:
+    return int(round(value))
+
+
 class Fmi2Instance(InstanceBase):
     """What FMI 2.0 co-simulation and model exchange share: values, start, initialisation."""
     _fmu_class: type = FMU2Slave
+    _TYPED = {"Integer": ("getInteger", "setInteger", _to_int), "Enumeration": ("getInteger", "setInteger", _to_int),
+              "Boolean": ("getBoolean", "setBoolean", bool)}
 
     def __init__(self, model: ModelInfo, name: str, options: IntegratorOptions | None = None):
         super().__init__(model, name, options)
@@ -118,7 +124,25 @@ class Fmi2CoSimulation(Fmi2Instance):
         fn, comp = self._do_step
         status = fn(comp, c_double(time), c_double(step), 1)
         if status > 1:
+            if status == 2:   # fmi2Discard: maybe the FMU asks to end the simulation
+                self._terminated(time, step)
             raise FmuError(self.name, time, f"doStep from t = {time:.6g} s returned {status_name(status)}")
+
+    def _terminated(self, time: float, step: float) -> None:
+        """Raise FmuTerminated when a discarded step is the FMU's request to end (fmi2Terminated),
+        with the last successful time it reports (the step's end when it reports none)."""
+        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+        try:
+            if not self._fmu.getBooleanStatus(fmi2Terminated):
+                return
+        except Exception:   # an FMU without the status functions: an ordinary discard
+            return
+        try:
+            reached = float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
+        except Exception:
+            reached = time + step
+        raise FmuTerminated(self.name, time, f"the FMU ended the simulation at t = {reached:.9g} s "
+                            f"(fmi2DoStep from t = {time:.6g} s: fmi2Discard, fmi2Terminated)", reached)
 
 
 # Start-value names of the integrator settings -> IntegratorOptions fields.
@@ -141,6 +165,7 @@ class Fmi2ModelExchange(Fmi2Instance):
         self._zv = np.ctypeslib.as_array(self._z_c) if nz else np.zeros(0)
         self._enter_event = ctypes.c_int(0)
         self._terminate = ctypes.c_int(0)
+        self._event_time = 0.0   # where the current event iteration is (a termination's time)
         self._fns = None
         self._solver = None
 
@@ -158,8 +183,64 @@ class Fmi2ModelExchange(Fmi2Instance):
                 raise ValueError(f"FMU instance '{self.name}' ({self.model.path.name}): {exc}") from None
         super().set_start(values)
 
+    # -- inputs: discrete ones change only at an event ------------------------------------
+    def value_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        return self._event_setter(names, super().value_setter)
+
+    def real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        return self._event_setter(names, super().real_setter)
+
+    def _plain_real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        return Fmi2Instance.real_setter(self, names)
+
+    def boolean_setter(self, names: Sequence[str]) -> Callable[[Sequence[bool]], None]:
+        return self._event_setter(names, super().boolean_setter)
+
+    def _event_setter(self, names: Sequence[str], make: Callable) -> Callable[[Sequence], None]:
+        """FMI 2.0 model exchange takes discrete inputs (Integer, Boolean, discrete Real) only in
+        initialization or event mode: set after initialisation, a change of one is an event
+        at the current time (enter event mode, set, iterate, back to continuous time); the
+        continuous inputs are set as they are.  Unchanged discrete values are not set again."""
+        names = list(names)
+        discrete = [i for i, n in enumerate(names) if self._is_discrete(n)]
+        if not discrete:
+            return make(names)
+        continuous = [i for i in range(len(names)) if i not in discrete]
+        set_discrete = make([names[i] for i in discrete])
+        set_continuous = make([names[i] for i in continuous]) if continuous else None
+        last: list = [None]
+
+        def write(values: Sequence) -> None:
+            if set_continuous is not None:
+                set_continuous([values[i] for i in continuous])
+            now = [values[i] for i in discrete]
+            if now == last[0]:
+                return
+            if self._solver is None:   # before the first step: still initialisation's values
+                set_discrete(now)
+            else:
+                self._input_event(lambda: set_discrete(now))
+            last[0] = now
+        return write
+
+    def _is_discrete(self, name: str) -> bool:
+        var = self.variable(name)
+        return var.type != "Real" or var.variability in ("discrete", "fixed", "tunable", "constant")
+
+    def _input_event(self, set_inputs: Callable[[], None]) -> None:
+        """An event at the current time for changed discrete inputs; the integrator restarts
+        from the states and indicators after it."""
+        t = self._solver.t_system if math.isfinite(self._solver.t_system) else (self._time or 0.0)
+        self._event_time = t
+        self._call("fmi2EnterEventMode", self._fmu.enterEventMode)
+        set_inputs()
+        next_event = self._event_iteration(f"the input change at t = {t:.9g} s")
+        self._read_after_event()
+        self._solver.start(self._xv, self._zv, next_event)
+
     def initialize(self, start_time: float, stop_time: float) -> None:
         self._enter_initialization(start_time, stop_time)
+        self._event_time = start_time
         f = self._fmu._functions
         self._fns = (f["fmi2SetTime"], f["fmi2SetContinuousStates"], f["fmi2GetDerivatives"],
                      f["fmi2CompletedIntegratorStep"], f["fmi2GetEventIndicators"], self._fmu.component)
@@ -184,7 +265,8 @@ class Fmi2ModelExchange(Fmi2Instance):
             need, terminate, _, _, next_defined, next_time = self._call(
                 "fmi2NewDiscreteStates", self._fmu.newDiscreteStates)
             if terminate:
-                raise self._fail(f"the FMU requested termination (event iteration at {where})")
+                raise FmuTerminated(self.name, self._time, f"the FMU ended the simulation in the event "
+                                    f"iteration at {where} (terminateSimulation)", self._event_time)
             if not need:
                 break
         else:
@@ -243,10 +325,12 @@ class Fmi2ModelExchange(Fmi2Instance):
         if status:
             self._check(status, f"fmi2CompletedIntegratorStep at t = {t:.9g} s")
         if self._terminate.value:
-            raise self._fail(f"the FMU requested termination at t = {t:.9g} s (fmi2CompletedIntegratorStep)")
+            raise FmuTerminated(self.name, self._time, f"the FMU ended the simulation at t = {t:.9g} s "
+                                f"(fmi2CompletedIntegratorStep: terminateSimulation)", t)
         return bool(self._enter_event.value)
 
     def event(self, t: float, why: str, x: np.ndarray, z: np.ndarray) -> float:
+        self._event_time = t
         self._call("fmi2EnterEventMode", self._fmu.enterEventMode)
         next_event = self._event_iteration(f"the {why} at t = {t:.9g} s")
         self._read_after_event()

@@ -4,7 +4,7 @@ from __future__ import annotations
 import ctypes
 from typing import Callable, Mapping, Sequence
 
-from .instance import FmuError, InstanceBase
+from .instance import FmuError, FmuTerminated, InstanceBase
 from .integrators import IntegratorOptions
 from .loading import ModelInfo
 from .log import LOG, status_name
@@ -19,6 +19,11 @@ class Fmi3CoSimulation(InstanceBase):
                 "UInt16": ("setUInt16", int), "Int32": ("setInt32", int), "UInt32": ("setUInt32", int),
                 "Int64": ("setInt64", int), "UInt64": ("setUInt64", int), "Enumeration": ("setInt64", int),
                 "Boolean": ("setBoolean", bool), "String": ("setString", str)}
+
+    _TYPED = {**{t: (f"get{t}", f"set{t}", lambda v: int(round(v)))
+                 for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")},
+              "Enumeration": ("getInt64", "setInt64", lambda v: int(round(v))),
+              "Boolean": ("getBoolean", "setBoolean", bool)}
 
     def __init__(self, model: ModelInfo, name: str, options: IntegratorOptions | None = None):
         super().__init__(model, name, options)
@@ -124,7 +129,9 @@ class Fmi3CoSimulation(InstanceBase):
         (fn, comp), (event, terminate, early, last) = self._do_step, self._flags
         status = fn(comp, time, step, True, ctypes.byref(event), ctypes.byref(terminate),
                     ctypes.byref(early), ctypes.byref(last))
+        if terminate.value and status <= 2:   # OK or Discard, with the request to end
+            reached = last.value if early.value else time + step
+            raise FmuTerminated(self.name, time, f"the FMU ended the simulation at t = {reached:.9g} s "
+                                f"(fmi3DoStep from t = {time:.6g} s: terminateSimulation)", reached)
         if status > 1:
             raise FmuError(self.name, time, f"fmi3DoStep from t = {time:.6g} s returned {status_name(status)}")
-        if terminate.value:
-            raise FmuError(self.name, time, f"the FMU requested termination in fmi3DoStep from t = {time:.6g} s")

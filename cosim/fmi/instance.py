@@ -50,14 +50,39 @@ class FmuInstance(Protocol):
 
     def boolean_setter(self, names: Sequence[str]) -> Callable[[Sequence[bool]], None]: ...
 
+    def value_getter(self, names: Sequence[str]) -> Callable[[], Sequence[float]]:
+        """Current values of `names` as numbers, whatever their FMI type (Real: real_getter)."""
+        ...
+
+    def value_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        """Set `names` from numbers, whatever their FMI type (Real: real_setter)."""
+        ...
+
     def do_step(self, time: float, step: float) -> None: ...
 
     def close(self) -> None:
         """Terminate and free; never raises (called on every exit path)."""
 
 
+# FMI types read and written as doubles in one call (the hot path): FMI 2.0 and 3.0 names.
+REAL_TYPES = frozenset({"Real", "Float64", "Float32"})
+
+
+class FmuTerminated(FmuError):
+    """The FMU asked to end the simulation (fmi2Terminated after fmi2DoStep's fmi2Discard,
+    fmi3DoStep's terminateSimulation, terminateSimulation in model-exchange event handling).
+    `reached`: the time up to which its state is valid (the last successful time)."""
+
+    def __init__(self, instance: str, time: float | None, what: str, reached: float):
+        super().__init__(instance, time, what)
+        self.reached = reached
+
+
 class InstanceBase:
     """What every driver shares: the model, the name, errors and variable look-ups."""
+    # FMI type -> (fmpy getter, fmpy setter, conversion) for the types read and written value
+    # by value through fmpy (not Real); each driver fills it for its FMI version.
+    _TYPED: Mapping[str, tuple[str, str, Callable]] = {}
 
     def __init__(self, model: ModelInfo, name: str, options: IntegratorOptions | None = None):
         self.model, self.name = model, name
@@ -98,6 +123,71 @@ class InstanceBase:
                                  f"{var.type}, the {what} needs {' or '.join(sorted(types))}")
             refs.append(var.value_reference)
         return refs
+
+    def value_getter(self, names: Sequence[str]) -> Callable[[], Sequence[float]]:
+        """Current values of `names` as numbers: Real types in one raw call (real_getter), the
+        others (Integer, Boolean, enumerations) through fmpy, a call per type; Boolean as 0/1."""
+        names = list(names)
+        kinds = [self.variable(n).type for n in names]
+        if all(k in REAL_TYPES for k in kinds):
+            return self.real_getter(names)
+        real_pos = [i for i, k in enumerate(kinds) if k in REAL_TYPES]
+        real_get = self.real_getter([names[i] for i in real_pos]) if real_pos else None
+        typed = self._typed_calls(names, kinds, 0, "value getter")
+        out = [0.0] * len(names)
+
+        def read() -> list[float]:
+            if real_get is not None:
+                for i, value in zip(real_pos, real_get()):
+                    out[i] = value
+            for get, refs, positions, _ in typed:
+                for i, value in zip(positions, get(refs)):
+                    out[i] = float(value)
+            return out
+        return read
+
+    def value_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        """Set `names` from numbers: Real types in one raw call, the others through fmpy (an
+        Integer rounded to the nearest, a Boolean true when non-zero)."""
+        names = list(names)
+        kinds = [self.variable(n).type for n in names]
+        if all(k in REAL_TYPES for k in kinds):
+            return self._plain_real_setter(names)
+        real_pos = [i for i, k in enumerate(kinds) if k in REAL_TYPES]
+        real_set = self._plain_real_setter([names[i] for i in real_pos]) if real_pos else None
+        typed = self._typed_calls(names, kinds, 1, "value setter")
+
+        def write(values: Sequence[float]) -> None:
+            if real_set is not None:
+                real_set([values[i] for i in real_pos])
+            for set_, refs, positions, conv in typed:
+                self._call(f"setting {len(refs)} values", lambda: set_(refs, [conv(values[i]) for i in positions]))
+        return write
+
+    def _plain_real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        """The driver's own real setter (a model-exchange driver wraps its public one in events)."""
+        return self.real_setter(names)
+
+    def string_getter(self, names: Sequence[str]) -> Callable[[], list[str]]:
+        """Current values of String variables `names` (read through fmpy)."""
+        refs = self._refs(names, ("String",), "string getter")
+        get = self._fmu.getString
+        return lambda: [v.decode() if isinstance(v, bytes) else str(v) for v in get(refs)]
+
+    def _typed_calls(self, names: Sequence[str], kinds: Sequence[str], side: int, what: str) -> list[tuple]:
+        """(fmpy function, value references, positions in `names`, conversion) per non-Real type."""
+        groups: dict[str, tuple[list[int], list[int]]] = {}
+        for i, (name, kind) in enumerate(zip(names, kinds)):
+            if kind in REAL_TYPES:
+                continue
+            if kind not in self._TYPED:
+                raise ValueError(f"FMU instance '{self.name}' ({self.model.path.name}): variable '{name}' is "
+                                 f"{kind}, which the {what} cannot carry as a number")
+            refs, positions = groups.setdefault(kind, ([], []))
+            refs.append(self.variable(name).value_reference)
+            positions.append(i)
+        return [(getattr(self._fmu, self._TYPED[k][side]), refs, positions, self._TYPED[k][2])
+                for k, (refs, positions) in groups.items()]
 
     def _group_start(self, values: Mapping[str, object]) -> dict[str, tuple[list[int], list]]:
         by_type: dict[str, tuple[list[int], list]] = {}

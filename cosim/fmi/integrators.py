@@ -98,6 +98,7 @@ class Rk4Integrator:
         self.z = np.zeros(nz)                    # the indicators at the current point
         self._z_prev = np.zeros(nz)              # ... at the last accepted point
         self.next_event = math.inf
+        self.t_system = -math.inf                # the latest time the system was advanced to
 
     def start(self, x: np.ndarray, z: np.ndarray, next_event: float) -> None:
         """The system's states, indicators and next time event after its initialisation."""
@@ -108,13 +109,21 @@ class Rk4Integrator:
 
     # -- one communication step -----------------------------------------------------------
     def advance(self, time: float, step: float) -> None:
-        """Integrate from `time` to `time + step`, time events splitting the step."""
+        """Integrate from `time` to `time + step`, time events splitting the step.
+
+        A time event within rounding of a point (a step's end: 10 x 0.3 s is 2.9999999999999996,
+        the event 3 s) is handled at the FMU's event time, never before it; the system's clock
+        then stays there until the master's times pass it (no time going back by rounding)."""
         t_end = time + step
         eps = 1e-12 * max(1.0, abs(t_end))
         t, at_t = time, False     # the system's time may differ from `time` by rounding: set it
+        if abs(time - self.t_system) <= eps:
+            t = max(time, self.t_system)
         while t < t_end - eps:
             if self.next_event <= t + eps:        # due now
-                self._event(t, "time event")
+                at = t
+                t = max(t, self.next_event)
+                self._event_at(t, at if at_t else None, "time event")
                 at_t = True
                 continue
             seg_end, time_event = t_end, False
@@ -123,9 +132,17 @@ class Rk4Integrator:
             t = self._segment(t, seg_end, at_t)
             at_t = True
             if t >= seg_end - eps:
-                if time_event:
-                    self._event(seg_end, "time event")
                 t = seg_end
+                if time_event:
+                    t = max(seg_end, self.next_event)
+                    self._event_at(t, seg_end, "time event")
+        self.t_system = max(t, self.t_system)
+
+    def _event_at(self, t: float, at: float | None, why: str) -> None:
+        """A time event at t; the system, at time `at` (None: not set yet), moved there first."""
+        if at != t:
+            self.system.set_point(t, self.x)
+        self._event(t, why)
 
     def _segment(self, t: float, seg_end: float, at_t: bool) -> float:
         """Equal RK4 sub-steps from t to seg_end, or up to the first state event (located and
