@@ -15,10 +15,7 @@ with gcc against fmpy's FMI headers:
 from __future__ import annotations
 
 import math
-import re
 import shutil
-import subprocess
-import zipfile
 from pathlib import Path
 
 import fmpy
@@ -30,52 +27,13 @@ from cosim.fmi.fmi2 import Fmi2CoSimulation, Fmi2ModelExchange
 from cosim.engine.master import Master, MasterOptions
 from cosim.engine.system import InstanceSpec, System
 from fmus.external.build_c import build_c_vehicle
+from tests.c_fmus import build_c_fmu
 
-FMPY_C = Path(fmpy.__file__).resolve().parent / "c-code"
 VEHICLE_OUTPUTS = ("pos_e", "pos_n", "pos_u", "phi_deg", "theta_deg", "psi_deg",
                    "vel_x", "vel_y", "vel_z", "rate_x", "rate_y", "rate_z")
 VEHICLE_INPUTS = ("thrust", "tau_roll", "tau_pitch", "tau_yaw")
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-
-
-# ------------------------------------------------------------------------------------------
-# building small C FMUs
-# ------------------------------------------------------------------------------------------
-
-def _stubs(header: str, source: str) -> str:
-    """Definitions returning an error for every FMI function of `header` that `source` does not
-    define: fmpy loads every function of the standard, used or not."""
-    text = re.sub(r"/\*.*?\*/", "", (FMPY_C / header).read_text(), flags=re.S)
-    defined = set(re.findall(r"^[A-Za-z_][\w \*]*?\b(fmi[23][A-Z]\w*)\s*\(", source, flags=re.M))
-    out = []
-    for ret, name, params in re.findall(r"typedef\s+([\w \*]+?)\s*\b(fmi[23]\w+)TYPE\s*\(([^;]*?)\)\s*;", text):
-        if name in defined:
-            continue
-        ret = " ".join(ret.split())
-        params = params.replace("fmi2Byte[]", "fmi2Byte serializedState[]")
-        body = "return 0;" if ret != "void" else ""
-        if ret.endswith("Status"):
-            body = f"return {ret[:4]}Error;"
-        out.append(f"{ret} {name}({params}) {{ {body} }}")
-    return "\n".join(out)
-
-
-def build_c_fmu(out_dir: Path, identifier: str, source: str, model_description: str, fmi: int) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    header = "fmi2FunctionTypes.h" if fmi == 2 else "fmi3FunctionTypes.h"
-    c_file = out_dir / f"{identifier}.c"
-    c_file.write_text(source + "\n/* generated stubs */\n" + _stubs(header, source) + "\n")
-    so = out_dir / f"{identifier}.so"
-    proc = subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-std=gnu11", f"-I{FMPY_C}", str(c_file),
-                           "-o", str(so), "-lm"], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    platform = fmpy.platform if fmi == 2 else fmpy.platform_tuple
-    fmu = out_dir / f"{identifier}.fmu"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("modelDescription.xml", model_description)
-        zf.write(so, f"binaries/{platform}/{identifier}.so")
-    return fmu
 
 
 DECAY_GUID = "{5b7d0c1e-decay-4a2f-9e61-000000000002}"

@@ -13,7 +13,9 @@ plays a third party: ENU / body forward-port-up, attitude in degrees (see the C 
 A faulty variant for tests: nan_after = t (seconds) compiles with -DCV_NAN_AFTER=t, so every
 output is NaN from simulation time t on while doStep keeps returning OK and accepts NaN inputs
 (CVehicleCS-nan-after-<t>.fmu; same model identifier and GUID); log_calls = True compiles with
--DCV_LOG_CALLS, a chatty build logging every get, set and doStep (...-log-calls.fmu).
+-DCV_LOG_CALLS, a chatty build logging every get, set and doStep (...-log-calls.fmu); end_at = t
+compiles with -DCV_END_AT=t, a vehicle that ends the simulation at time t (fmi2Discard with
+fmi2Terminated; ...-end-at-<t>.fmu).
 
 Usage:
     python -m fmus.external.build_c OUT_DIR [cs|me ...]
@@ -267,31 +269,36 @@ def fmi_headers_dir() -> Path:
     return d
 
 
-def fmu_path(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False) -> Path:
+def fmu_path(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False,
+             end_at: float | None = None) -> Path:
     variant = ("" if nan_after is None else f"-nan-after-{float(nan_after):g}") + ("-log-calls" if log_calls else "")
+    variant += "" if end_at is None else f"-end-at-{float(end_at):g}"
     return Path(out_dir) / f"{MODEL_IDENTIFIERS[kind]}{variant}.fmu"
 
 
-def is_current(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False) -> bool:
-    fmu = fmu_path(out_dir, kind, nan_after, log_calls)
+def is_current(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False,
+               end_at: float | None = None) -> bool:
+    fmu = fmu_path(out_dir, kind, nan_after, log_calls, end_at)
     return fmu.exists() and fmu.stat().st_mtime > max(s.stat().st_mtime for s in SOURCES)
 
 
-def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False) -> Path:
+def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None, log_calls: bool = False,
+                    end_at: float | None = None) -> Path:
     """Compile cvehicle.c as `kind` ("cs" or "me") and package it as out_dir/CVehicle{CS,ME}.fmu
-    (nan_after, log_calls: the test variants of the module docstring).
+    (nan_after, log_calls, end_at: the test variants of the module docstring).
 
     Skipped when that .fmu is newer than the sources.  Raises RuntimeError with gcc's output
     when the compiler fails.
     """
     if kind not in MODEL_IDENTIFIERS:
         raise ValueError(f"kind must be 'cs' or 'me', not {kind!r}")
-    if nan_after is not None and not math.isfinite(nan_after):
-        raise ValueError(f"nan_after must be a finite time in s, not {nan_after!r}")
+    for label, value in (("nan_after", nan_after), ("end_at", end_at)):
+        if value is not None and not math.isfinite(value):
+            raise ValueError(f"{label} must be a finite time in s, not {value!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu = fmu_path(out_dir, kind, nan_after, log_calls)
-    if is_current(out_dir, kind, nan_after, log_calls):
+    fmu = fmu_path(out_dir, kind, nan_after, log_calls, end_at)
+    if is_current(out_dir, kind, nan_after, log_calls, end_at):
         return fmu
     ident = MODEL_IDENTIFIERS[kind]
     gcc = shutil.which(os.environ.get("CC", "gcc"))
@@ -303,6 +310,7 @@ def build_c_vehicle(out_dir: Path, kind: Kind, nan_after: float | None = None, l
                "-fvisibility=hidden", f"-DCVEHICLE_{kind.upper()}",
                *([] if nan_after is None else [f"-DCV_NAN_AFTER={float(nan_after)!r}"]),
                *(["-DCV_LOG_CALLS"] if log_calls else []),
+               *([] if end_at is None else [f"-DCV_END_AT={float(end_at)!r}"]),
                f"-I{fmi_headers_dir()}", str(C_SOURCE), "-o", str(so), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
