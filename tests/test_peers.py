@@ -123,3 +123,40 @@ def test_export_ssp_of_a_bad_scenario_is_exit_2_and_writes_nothing(cpf, tmp_path
     run = cpf("export-ssp", str(bad), "--out", str(out))
     assert run.returncode == 2 and "speeed" in run.stderr and str(bad) in run.stderr
     assert not out.exists() and not list(tmp_path.glob("*.partial"))
+
+
+def _repackage(package: Path, out: Path, ssd: bytes | None = None, drop: str | None = None) -> Path:
+    with zipfile.ZipFile(package) as src, zipfile.ZipFile(out, "w") as dst:
+        for name in src.namelist():
+            if name == drop:
+                continue
+            dst.writestr(name, ssd if (name == "SystemStructure.ssd" and ssd is not None) else src.read(name))
+    return out
+
+
+@pytest.mark.parametrize("case, element, what", [
+    ("malformed", "SystemStructure.ssd", "not well-formed XML"),
+    ("missing fmu", "ssd:Component 'auv1_coord'", "'resources/CpfCoordination.fmu' is not in the package"),
+    ("unknown connector", "ssd:Connection auv2.gamma -> auv1_coord.nbr1_gama", "'nbr1_gama' is not a variable"),
+    ("unknown element", "ssd:Connection auv9.gamma -> auv1_coord.nbr1_gamma", "no element named 'auv9'"),
+])
+def test_a_bad_ssp_is_exit_2_naming_the_file_and_element(case, element, what, package, build_dir, tmp_path) -> None:
+    ssd = zipfile.ZipFile(package).read("SystemStructure.ssd")
+    bad = tmp_path / "bad.ssp"
+    if case == "malformed":
+        _repackage(package, bad, ssd[:-40])
+    elif case == "missing fmu":
+        _repackage(package, bad, drop="resources/CpfCoordination.fmu")
+    elif case == "unknown connector":
+        _repackage(package, bad, ssd.replace(b'endElement="auv1_coord" endConnector="nbr1_gamma"',
+                                             b'endElement="auv1_coord" endConnector="nbr1_gama"'))
+    else:
+        _repackage(package, bad, ssd.replace(b'startElement="auv2" startConnector="gamma" endElement="auv1_coord"',
+                                             b'startElement="auv9" startConnector="gamma" endElement="auv1_coord"'))
+    out = tmp_path / "r.csv"
+    proc = subprocess.run([sys.executable, "-m", "cosim.peers", "libcosim", str(bad), "--step", "0.1",
+                           "--out", str(out), "--build-dir", str(build_dir)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert f"{bad}: {element}: " in proc.stderr and what in proc.stderr, proc.stderr
+    assert not out.exists()

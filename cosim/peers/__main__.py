@@ -13,23 +13,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-import zipfile
 from pathlib import Path
 
 DEFAULT_RECORD = ("gamma", "gamma_dot", "e_norm", "v_r")
 
 
 def _ssp_outline(path: Path) -> tuple[list[tuple[str, str]], float | None]:
-    """(instance, output connector) pairs and the DefaultExperiment's stop time of a package."""
-    import xml.etree.ElementTree as ET
-    from ..ssp import SSD, SSD_NAME
-    with zipfile.ZipFile(path) as z:
-        root = ET.fromstring(z.read(SSD_NAME))
-    pairs = [(comp.get("name"), conn.get("name")) for comp in root.iter(f"{{{SSD}}}Component")
-             for conn in comp.iter(f"{{{SSD}}}Connector") if conn.get("kind") == "output"]
-    experiment = root.find(f"{{{SSD}}}DefaultExperiment")
-    stop = experiment.get("stopTime") if experiment is not None else None
-    return pairs, float(stop) if stop is not None else None
+    """(instance, output connector) pairs and the DefaultExperiment's stop time of a package,
+    read and checked (cosim.ssp.read_ssp: SspError names the file and the element)."""
+    from ..ssp import read_ssp
+    ssp = read_ssp(path)
+    return [(c.name, o) for c in ssp.components for o in c.outputs], ssp.stop_time
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,7 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
     if args.source.suffix == ".ssp":
-        source, (outputs, stop) = args.source, _ssp_outline(args.source)
+        from ..ssp import SspError
+        try:
+            source, (outputs, stop) = args.source, _ssp_outline(args.source)
+        except SspError as exc:
+            print(f"python -m cosim.peers: {exc}", file=sys.stderr)
+            return 2
         step, stop = args.step, args.stop_time if args.stop_time is not None else stop
         if step is None or stop is None:
             p.error("an .ssp package needs --step (and --stop-time unless its DefaultExperiment has one)")
