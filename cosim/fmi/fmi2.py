@@ -132,6 +132,10 @@ class Fmi2CoSimulation(Fmi2Instance):
         """Raise FmuTerminated when a discarded step is the FMU's request to end (fmi2Terminated),
         with the last successful time it reports (the step's end when it reports none)."""
         from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+        # pythonfmu 0.7.0 reports every doStep that returned False as a wish to terminate,
+        # a failure it logged as an error too: an error in the log makes it a failure.
+        if any(p.startswith(("[ERROR]", "[FATAL]")) for p in LOG.problems(self.name)):
+            return
         try:
             if not self._fmu.getBooleanStatus(fmi2Terminated):
                 return
