@@ -95,15 +95,26 @@ def _initial_position(sv, extract_dir: Path) -> dict[str, float]:
     """NED position of a split vehicle at t = 0, read from its own FMU through the mapping
     (the path follower starts gamma at the closest path point)."""
     from .fmi import instantiate
-    inst = instantiate(load_model(sv.fmu, extract_dir), "initial-position-probe")
-    try:
-        inst.set_start(sv.parameters)
-        inst.initialize(0.0, 1.0)
-        names = [sv.mapping[c].variable for c in ("x", "y", "z")]
-        values = list(inst.real_getter(names)())
-    finally:
-        inst.close()
-    return {f"init_{c}": sv.mapping[c].scale * v + sv.mapping[c].offset for c, v in zip(("x", "y", "z"), values)}
+    axes = ("x", "y", "z")
+    if sv.system is None:
+        sources = {c: (sv.fmu, sv.parameters, sv.mapping[c].variable) for c in axes}
+    else:   # a vehicle system: each position from the part that feeds its output connector
+        parts = {part.name: part for part in sv.system.parts}
+        sources = {}
+        for c in axes:
+            part, var = sv.system.outputs[sv.mapping[c].variable]
+            sources[c] = (parts[part].fmu, parts[part].start, var)
+    values = {}
+    for c in axes:
+        fmu, start, var = sources[c]
+        inst = instantiate(load_model(fmu, extract_dir), "initial-position-probe")
+        try:
+            inst.set_start(start)
+            inst.initialize(0.0, 1.0)
+            values[c] = list(inst.real_getter([var])())[0]
+        finally:
+            inst.close()
+    return {f"init_{c}": sv.mapping[c].scale * values[c] + sv.mapping[c].offset for c in axes}
 
 
 def load_run(scenario_path: Path, build_dir: Path, overrides=()):
@@ -123,8 +134,14 @@ def load_run(scenario_path: Path, build_dir: Path, overrides=()):
             path = build_c_vehicle(Path(build_dir) / "external", kinds[name[8:]])
         return load_model(path, extract_dir)
 
+    def load_system(path, parameters):
+        from .vehicle_system import EXAMPLE, lagged_vehicle, load_vehicle_system
+        if str(path) == EXAMPLE:
+            path = lagged_vehicle(Path(build_dir) / "external", fmus["CpfVehicle"], fmus["CpfThrustLag"])
+        return load_vehicle_system(Path(path), extract_dir / "systems", parameters)
+
     catalog = Catalog(auv=models["CpfAuv"], path_follower=models["CpfPathFollower"], vehicle=models["CpfVehicle"],
-                      load=load_vehicle)
+                      load=load_vehicle, load_system=load_system)
     scn = load_scenario(scenario_path, catalog, overrides)
     for name, sv in scn.split.items():
         given = scn.vehicles[name]
@@ -151,6 +168,8 @@ def _warn_direct_feedthrough(scn) -> None:
     from .fmi import read_fmu
     from .mapping import CONTRACT_OUTPUTS
     for vehicle, sv in scn.split.items():
+        if sv.system is not None:   # its parts' feed-through is taken from their ModelStructure
+            continue
         outputs = {c: sv.mapping[c].variable for c in CONTRACT_OUTPUTS}
         for warning in direct_feedthrough_warnings(read_fmu(sv.fmu), outputs):
             print(f"cpf: warning: vehicle {vehicle}: {warning}", file=sys.stderr, flush=True)

@@ -62,9 +62,10 @@ class Scenario:
 @dataclass(frozen=True)
 class SplitVehicle:
     """A vehicle whose dynamics are a separate FMU, driven by the CpfPathFollower FMU."""
-    fmu: Path                              # the vehicle FMU (ours: CpfVehicle, or a user's)
-    parameters: Mapping[str, Any]          # its start values
+    fmu: Path                              # the vehicle FMU (ours: CpfVehicle, or a user's), or its .ssp
+    parameters: Mapping[str, Any]          # its start values (a system's: the initial position only)
     mapping: Mapping[str, Any]             # contract name -> cosim.mapping.Mapped
+    system: Any = None                     # a vehicle made of several FMUs (cosim.vehicle_system)
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,7 @@ class Catalog:
     path_follower: Any = None
     vehicle: Any = None
     load: Any = None                       # Path -> ModelInfo, for a user's vehicle FMU
+    load_system: Any = None                # (Path | "example:...", vehicle_parameters) -> VehicleSystem
 
 
 def load_scenario(path: Path, catalog: Any, overrides: Sequence[str] = ()) -> Scenario:
@@ -218,6 +220,8 @@ def _split_vehicle(source: Path, name: str, table: Vehicle, catalog: Catalog, de
                    step: float) -> SplitVehicle:
     where, fmu = f"vehicles.{name}", table.vehicle
     params = dict(table.vehicle_parameters or {})
+    if fmu.endswith(".ssp") or fmu == "example:LaggedVehicle":
+        return _system_vehicle(source, where, fmu, params, table, catalog)
     if fmu == "CpfVehicle":
         model = catalog.vehicle
         if table.mapping is not None:
@@ -255,14 +259,44 @@ def _split_vehicle(source: Path, name: str, table: Vehicle, catalog: Catalog, de
     return SplitVehicle(model.path, params, mapping)
 
 
+def _system_vehicle(source: Path, where: str, fmu: str, params: dict, table: Vehicle,
+                    catalog: Catalog) -> SplitVehicle:
+    """A vehicle made of an SSP system of FMUs: the mapping onto the system's connectors."""
+    from .ssp import SspError
+    if catalog.load_system is None:
+        raise ConfigError(f"{where}.vehicle", "a vehicle made of an SSP system needs the FMUs' build (cpf run)")
+    path = fmu if fmu.startswith("example:") else (Path(fmu) if Path(fmu).is_absolute() else source.parent / fmu)
+    try:
+        system = catalog.load_system(path, params)
+    except (SspError, ValueError, OSError) as exc:
+        raise ConfigError(f"{where}.vehicle", str(exc)) from None
+    mapping = mapping_from_table(table.mapping or MappingTable(), f"{where}.mapping")
+    for contract, m in mapping.items():
+        expected, kind = ("input" if contract in CONTRACT_INPUTS else "output"), system.kind(m.variable)
+        if kind != expected:
+            what = "not a connector" if kind is None else f"an {kind} connector"
+            raise ConfigError(f"{where}.mapping.{contract}", f"{m.variable!r} is {what} of {system.path.name}; the "
+                              f"contract's {contract} needs an {expected} connector of the system")
+    initial = {k.split(".", 1)[1]: v for k, v in params.items() if k.split(".", 1)[-1] in ("init_x", "init_y", "init_z")}
+    return SplitVehicle(system.path, initial, mapping, system)
+
+
 def coordination_instance(vehicle: str) -> str:
     return f"{vehicle}_coord"
 
 
 def instances_of_vehicles(scn: "Scenario") -> dict[str, list[str]]:
     """Each vehicle's FMU instances: AUV or path follower, coordination, vehicle dynamics."""
-    return {v: [v, coordination_instance(v)] + ([vehicle_instance(v)] if v in scn.split else [])
+    return {v: [v, coordination_instance(v)] + (_dynamics_instances(v, scn.split[v]) if v in scn.split else [])
             for v in scn.vehicles}
+
+
+def _dynamics_instances(vehicle: str, sv: SplitVehicle) -> list[str]:
+    """The instance of a split vehicle's dynamics, or of each FMU of its system."""
+    if sv.system is None:
+        return [vehicle_instance(vehicle)]
+    from .vehicle_system import instance_name
+    return [instance_name(vehicle_instance(vehicle), part.name) for part in sv.system.parts]
 
 
 def build_system(scn: Scenario, auv_fmu: Path, coordination_fmu: Path,
@@ -321,6 +355,30 @@ def _subscription(scn: Scenario, name: str, coord: str) -> Subscription:
         (src, f"nbr{j + 1}_gamma", f"nbr{j + 1}_valid", f"nbr{j + 1}_age") for j, src in enumerate(sources)))
 
 
+def _add_system(name: str, dyn: str, sv: SplitVehicle, instances: list, connections: list) -> None:
+    """A vehicle system flattened: its FMUs, their connections, the contract through its connectors."""
+    from .vehicle_system import instance_name
+    system = sv.system
+    for part in system.parts:
+        instances.append(InstanceSpec(instance_name(dyn, part.name), part.fmu, dict(part.start),
+                                      feedthrough=bool(part.feedthrough_outputs),
+                                      feedthrough_outputs=part.feedthrough_outputs or None,
+                                      aliases={v: f"contract {c}" for c, m in sv.mapping.items()
+                                               for connector, (p, v) in system.outputs.items()
+                                               if p == part.name and connector == m.variable}))
+    for a, av, b, bv in system.internal:
+        connections.append(Connection(instance_name(dyn, a), av, instance_name(dyn, b), bv))
+    for contract in CONTRACT_OUTPUTS:
+        m = sv.mapping[contract]
+        part, var = system.outputs[m.variable]
+        connections.append(Connection(instance_name(dyn, part), var, name, contract, m.scale, m.offset))
+    for contract in CONTRACT_INPUTS:
+        m = sv.mapping[contract]
+        scale, offset = m.inverse()
+        for part, var in system.inputs[m.variable]:
+            connections.append(Connection(name, contract, instance_name(dyn, part), var, scale, offset))
+
+
 SPLIT_RECORD = ("gamma", "gamma_dot", "eta", "x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r",
                 "e_x", "e_y", "e_z", "e_norm", "force_x", "torque_x", "torque_y", "torque_z")
 
@@ -336,6 +394,10 @@ def _add_split(name: str, sv: SplitVehicle, start: Mapping, scn: Scenario, path_
     dyn = vehicle_instance(name)
     instances.append(InstanceSpec(name, path_follower_fmu, {"v_r": scn.v_L, **start}, feedthrough=True,
                                   feedthrough_outputs=frozenset(CONTRACT_INPUTS)))
+    if sv.system is not None:
+        _add_system(name, dyn, sv, instances, connections)
+        record += [(name, var) for var in SPLIT_RECORD + tuple(v for v in FOLLOWER_MISSION_OUTPUTS if v in scn.record)]
+        return
     instances.append(InstanceSpec(dyn, sv.fmu, dict(sv.parameters),
                                   aliases={m.variable: f"contract {c}" for c, m in sv.mapping.items()}))
     for contract in CONTRACT_OUTPUTS:

@@ -48,6 +48,7 @@ FMU_SOURCES: tuple[FmuSource, ...] = (
     FmuSource("CpfCoordination", "cpf_coordination.py"),
     FmuSource("CpfVehicle", "cpf_vehicle.py"),              # dynamics only (vehicle contract)
     FmuSource("CpfPathFollower", "cpf_path_follower.py"),   # PF controller for a contract vehicle
+    FmuSource("CpfThrustLag", "cpf_thrust_lag.py"),         # a propeller's thrust lag (a vehicle part)
 )
 
 # What every FMU needs on the target, in its documentation and in the ImportError of its shim.

@@ -7,7 +7,7 @@ from __future__ import annotations
 import importlib
 
 __all__ = ["closed_loop", "coordination", "environment", "kernels", "params", "path", "path_build", "path_kernels",
-           "pf_controller", "split", "vehicle"]
+           "pf_controller", "split", "thrust_lag", "vehicle"]
 
 
 def __getattr__(name: str):
