@@ -87,3 +87,16 @@ def test_a_system_with_a_dangling_connector_is_refused(cpf, build_dir, tmp_path)
     scenario.write_text(SCENARIO.read_text().replace('"example:LaggedVehicle"', f'"{bad}"'))
     run = cpf("run", str(scenario), out=tmp_path / "out")
     assert run.returncode == 2 and f"{bad}: ssd:Connector 'torque_z': a system input connected to nothing" in run.stderr
+
+
+def test_distributed_the_systems_fmus_stay_together_and_the_numbers_are_the_same(cpf, tmp_path) -> None:
+    runs = {}
+    for label, extra in (("here", ()), ("nodes", ("--distributed", "--spawn-local", "2"))):
+        run = cpf("run", str(SCENARIO), "--set", "run.stop_time=20.0", "--no-plots", *extra, out=tmp_path / label)
+        assert run.returncode == 0, run.stderr
+        runs[label] = (tmp_path / label / "results.csv").read_bytes()
+    assert runs["here"] == runs["nodes"]
+    import json
+    instances = json.loads((tmp_path / "nodes" / "run.json").read_text())["instances"]   # node -> its FMUs
+    [node] = [n for n, names in instances.items() if "auv3" in names]
+    assert {"auv3_coord", "auv3_vehicle_hull", "auv3_vehicle_thrust"} <= set(instances[node])
