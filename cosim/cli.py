@@ -122,6 +122,15 @@ def _cmd_check_fmu(args) -> int:
             mapping, start = load_mapping(args.map)
         if fmu is None:
             raise ValueError("give the FMU file, or --scenario S --vehicle NAME")
+        if fmu.suffix == ".ssp":   # a vehicle made of several FMUs
+            from .ssp import SspError
+            from .vehicle_system import check_system
+            try:
+                ok, text = check_system(fmu, mapping, Path(args.build_dir) / "extracted", start)
+            except SspError as exc:
+                raise ValueError(str(exc)) from None
+            print(text)
+            return 0 if ok else 1
         report = check_fmu(fmu, role=None if args.role == "none" else args.role,
                            mapping=mapping, start=start, kind=args.kind,
                            extract_dir=Path(args.build_dir) / "extracted")

@@ -147,3 +147,27 @@ def lagged_vehicle(out_dir: Path, hull_fmu: Path, lag_fmu: Path, tau: float = 0.
             z.write(fmu, f"resources/{Path(fmu).name}")
     tmp.replace(path)
     return path
+
+
+def check_system(path: Path, mapping: Mapping[str, str], extract_dir: Path,
+                 start: Mapping[str, Any] | None = None) -> tuple[bool, str]:
+    """`cpf check-fmu X.ssp`: (ok, report): the package read and checked, the contract mapped onto
+    the system's connectors (contract name -> connector; identity by default), and every part
+    loaded and stepped on its own (cosim.check.check_fmu, its outputs read)."""
+    from .check import check_fmu, format_report
+    system = load_vehicle_system(Path(path), Path(extract_dir) / "systems", dict(start or {}))
+    lines, ok = [f"{Path(path).name}: an SSP vehicle system of {len(system.parts)} FMUs "
+                 f"({', '.join(p.name for p in system.parts)})"], True
+    for contract in (*CONTRACT_IN, *CONTRACT_OUT):
+        connector = mapping.get(contract, contract)
+        expected, kind = ("input" if contract in CONTRACT_IN else "output"), system.kind(connector)
+        good = kind == expected
+        ok &= good
+        lines.append(f"  {contract:9s} -> connector {connector!r}: "
+                     + ("ok" if good else f"{'not a connector' if kind is None else 'an ' + kind} (needs an {expected})"))
+    for part in system.parts:
+        report = check_fmu(part.fmu, role=None, start=part.start, extract_dir=Path(extract_dir))
+        ok &= report.ok
+        lines.append(f"part {part.name}:")
+        lines += ["  " + line for line in format_report(report).splitlines()]
+    return ok, "\n".join(lines)

@@ -100,3 +100,20 @@ def test_distributed_the_systems_fmus_stay_together_and_the_numbers_are_the_same
     instances = json.loads((tmp_path / "nodes" / "run.json").read_text())["instances"]   # node -> its FMUs
     [node] = [n for n, names in instances.items() if "auv3" in names]
     assert {"auv3_coord", "auv3_vehicle_hull", "auv3_vehicle_thrust"} <= set(instances[node])
+
+
+def test_check_fmu_takes_a_vehicle_system(cpf, build_dir, tmp_path) -> None:
+    from cosim.vehicle_system import lagged_vehicle
+    ssp = lagged_vehicle(tmp_path / "ex", build_dir / "CpfVehicle.fmu", build_dir / "CpfThrustLag.fmu")
+    run = cpf("check-fmu", str(ssp))
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "an SSP vehicle system of 2 FMUs (hull, thrust)" in run.stdout and "part thrust:" in run.stdout
+    assert run.stdout.count("PASS") == 2
+    bad_map = tmp_path / "map.toml"
+    bad_map.write_text('[mapping]\nyaw = "heading"\n')
+    run = cpf("check-fmu", str(ssp), "--map", str(bad_map))
+    assert run.returncode == 1 and "yaw       -> connector 'heading': not a connector" in run.stdout
+    broken = tmp_path / "broken.ssp"
+    broken.write_bytes(b"not a zip")
+    run = cpf("check-fmu", str(broken))
+    assert run.returncode == 2 and f"{broken}: package: not a readable SSP package" in run.stderr
