@@ -117,6 +117,16 @@ def _initial_position(sv, extract_dir: Path) -> dict[str, float]:
     return {f"init_{c}": sv.mapping[c].scale * values[c] + sv.mapping[c].offset for c in axes}
 
 
+def system_loader(build_dir: Path, fmus: dict[str, Path], extract_dir: Path):
+    """(path or "example:LaggedVehicle", vehicle_parameters) -> VehicleSystem, for Catalog.load_system."""
+    def load_system(path, parameters):
+        from .vehicle_system import EXAMPLE, lagged_vehicle, load_vehicle_system
+        if str(path) == EXAMPLE:
+            path = lagged_vehicle(Path(build_dir) / "external", fmus["CpfVehicle"], fmus["CpfThrustLag"])
+        return load_vehicle_system(Path(path), Path(extract_dir) / "systems", parameters)
+    return load_system
+
+
 def load_run(scenario_path: Path, build_dir: Path, overrides=()):
     """Build what is missing, load the FMUs' descriptions, the scenario and its System."""
     fmus = build_all(build_dir)
@@ -134,14 +144,8 @@ def load_run(scenario_path: Path, build_dir: Path, overrides=()):
             path = build_c_vehicle(Path(build_dir) / "external", kinds[name[8:]])
         return load_model(path, extract_dir)
 
-    def load_system(path, parameters):
-        from .vehicle_system import EXAMPLE, lagged_vehicle, load_vehicle_system
-        if str(path) == EXAMPLE:
-            path = lagged_vehicle(Path(build_dir) / "external", fmus["CpfVehicle"], fmus["CpfThrustLag"])
-        return load_vehicle_system(Path(path), extract_dir / "systems", parameters)
-
     catalog = Catalog(auv=models["CpfAuv"], path_follower=models["CpfPathFollower"], vehicle=models["CpfVehicle"],
-                      load=load_vehicle, load_system=load_system)
+                      load=load_vehicle, load_system=system_loader(build_dir, fmus, extract_dir))
     scn = load_scenario(scenario_path, catalog, overrides)
     for name, sv in scn.split.items():
         given = scn.vehicles[name]

@@ -263,13 +263,24 @@ def _system_vehicle(source: Path, where: str, fmu: str, params: dict, table: Veh
                     catalog: Catalog) -> SplitVehicle:
     """A vehicle made of an SSP system of FMUs: the mapping onto the system's connectors."""
     from .ssp import SspError
+    from .vehicle_system import SystemParameterError
     if catalog.load_system is None:
         raise ConfigError(f"{where}.vehicle", "a vehicle made of an SSP system needs the FMUs' build (cpf run)")
     path = fmu if fmu.startswith("example:") else (Path(fmu) if Path(fmu).is_absolute() else source.parent / fmu)
     try:
         system = catalog.load_system(path, params)
+    except SystemParameterError as exc:
+        raise ConfigError(f"{where}.vehicle_parameters.{exc.key}", exc.what) from None
     except (SspError, ValueError, OSError) as exc:
         raise ConfigError(f"{where}.vehicle", str(exc)) from None
+    for part in system.parts:   # the given values, checked as any FMU's parameters
+        given = {k.split(".", 1)[1]: v for k, v in params.items() if k.split(".", 1)[0] == part.name}
+        if given:
+            try:
+                model = catalog.load(part.fmu)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{where}.vehicle", str(exc)) from None
+            check_params(f"{where}.vehicle_parameters.{part.name}", given, model, None)
     mapping = mapping_from_table(table.mapping or MappingTable(), f"{where}.mapping")
     for contract, m in mapping.items():
         expected, kind = ("input" if contract in CONTRACT_INPUTS else "output"), system.kind(m.variable)

@@ -29,6 +29,14 @@ CONTRACT_IN = ("force_x", "torque_x", "torque_y", "torque_z")
 CONTRACT_OUT = ("x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
 
 
+class SystemParameterError(ValueError):
+    """A `vehicle_parameters` key that is not `<component>.<variable>` of the system."""
+
+    def __init__(self, key: str, what: str):
+        self.key, self.what = key, what
+        super().__init__(f"vehicle_parameters.{key}: {what}")
+
+
 @dataclass(frozen=True)
 class VehiclePart:
     name: str                      # the component's name in the system
@@ -69,8 +77,8 @@ def load_vehicle_system(path: Path, unpack_root: Path, overrides: Mapping[str, A
     for key, value in overrides.items():
         comp, _, var = key.partition(".")
         if comp not in names or not var:
-            raise ValueError(f"vehicle_parameters.{key}: a vehicle made of an SSP system takes "
-                             f"'<component>.<variable>' (components: {', '.join(sorted(names))})")
+            raise SystemParameterError(key, f"a vehicle made of an SSP system takes '<component>.<variable>' "
+                                            f"(components: {', '.join(sorted(names))})")
         given[comp][var] = value
     parts = tuple(_part(folder, comp, given[comp.name]) for comp in ssp.components)
     internal, inputs, outputs = [], {}, {}

@@ -145,8 +145,9 @@ def catalog(fmu_paths, build_dir):
             raise ValueError(f"{Path(path).name}: unknown example FMU")
         return load_model(path, extract)
 
+    from cosim.run import system_loader
     return Catalog(auv=models["CpfAuv"], path_follower=models["CpfPathFollower"], vehicle=models["CpfVehicle"],
-                   load=load)
+                   load=load, load_system=system_loader(build_dir, fmu_paths, extract))
 
 
 @given(data=st.data())

@@ -56,8 +56,10 @@ def test_the_lag_is_in_the_loop(cpf, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("edit, key, words", [
-    (lambda s: s.replace('"thrust.tau" = 0.5', '"thrustt.tau" = 0.5'), "vehicles.auv3.vehicle",
-     "vehicle_parameters.thrustt.tau: a vehicle made of an SSP system takes '<component>.<variable>'"),
+    (lambda s: s.replace('"thrust.tau" = 0.5', '"thrustt.tau" = 0.5'), "vehicles.auv3.vehicle_parameters.thrustt.tau",
+     "a vehicle made of an SSP system takes '<component>.<variable>'"),
+    (lambda s: s.replace('"thrust.tau" = 0.5', '"thrust.tau" = true'), "vehicles.auv3.vehicle_parameters.thrust.tau",
+     "expected Real"),
     (lambda s: s.replace('z0 = 0.0\n\n[vehicles.auv3.vehicle_parameters]',
                          'z0 = 0.0\nmapping = { yaw = "heading" }\n\n[vehicles.auv3.vehicle_parameters]'),
      "vehicles.auv3.mapping.yaw", "'heading' is not a connector of LaggedVehicle"),

@@ -65,6 +65,7 @@ PATH_FAMILIES = ("helix", "line", "circle", "lawnmower", "waypoints")  # fmus/ph
 # Domains of our own FMUs' parameters beyond their declared type (docs/paths.md).
 DOMAINS: dict[str, Callable[[Any, float | None], str | None]] = {
     "pf_type": _pf_type, "internal_step": _internal_step,
+    "T": lambda value, step: None if value != 0 else f"expected a non-zero gamma per helix turn, got {value!r}",
     "path": _one_of(*PATH_FAMILIES), "path_waypoints": _waypoints,
     "circle_direction": _one_of(1, -1), "first_turn": _one_of(1, -1),
     "n_legs": _at_least(1, "at least one leg"),
