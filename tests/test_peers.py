@@ -8,6 +8,7 @@ the AUVs take it).
 """
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 import tomllib
@@ -20,6 +21,8 @@ import pytest
 from cosim.peers.direct import equivalent_overrides
 
 pytestmark = pytest.mark.slow
+# The other masters run when installed (the test extra installs them; CI does).
+MASTERS = [m for m, module in (("libcosim", "libcosimpy"), ("ecos", "ecospy")) if importlib.util.find_spec(module)]
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper-fig5.toml"
 STOP = ("--set", "run.stop_time=100.0")
@@ -63,7 +66,7 @@ def peer(master: str, source: Path, out: Path, build_dir: Path, *extra: str) -> 
     return table(out)
 
 
-@pytest.mark.parametrize("master", ["libcosim", "ecos"])
+@pytest.mark.parametrize("master", MASTERS)
 @pytest.mark.parametrize("wiring", ["direct", "ssp"])
 def test_the_paper_fleet_in_another_master_flies_as_cpf_run_does(master, wiring, ours, package, build_dir,
                                                                  tmp_path) -> None:
@@ -140,6 +143,7 @@ def _repackage(package: Path, out: Path, ssd: bytes | None = None, drop: str | N
     ("unknown connector", "ssd:Connection auv2.gamma -> auv1_coord.nbr1_gama", "'nbr1_gama' is not a variable"),
     ("unknown element", "ssd:Connection auv9.gamma -> auv1_coord.nbr1_gamma", "no element named 'auv9'"),
 ])
+@pytest.mark.skipif("libcosim" not in MASTERS, reason="needs libcosimpy")
 def test_a_bad_ssp_is_exit_2_naming_the_file_and_element(case, element, what, package, build_dir, tmp_path) -> None:
     ssd = zipfile.ZipFile(package).read("SystemStructure.ssd")
     bad = tmp_path / "bad.ssp"
