@@ -11,7 +11,7 @@ shim of a name of its own, `<script>_<tag>.py`, that imports the slave class fro
 
 The shim also drops a loaded copy of its package whose folder no longer exists (an FMU of
 the same build unloaded) before importing: this FMU's own, identical copy is imported anew
-from its resources.  The four FMUs of one build share one package (one import, one compile).
+from its resources.  The FMUs of one build share one package (one import, one compile).
 """
 from __future__ import annotations
 
