@@ -147,20 +147,32 @@ def _cmd_schema(args) -> int:
     return 0
 
 
+class _BadScenario(Exception):
+    """Said on stderr already: the command exits 2."""
+
+
+def _load_scenario(verb: str, args, load):
+    """`load(scenario, build_dir, overrides)`, or exit 2 with the reason (bad input, an FMU
+    refusing the scenario's values)."""
+    from .check import fmu_error_line
+    from .fmi import FmuError
+    from .scenario import ScenarioError
+    try:
+        return load(Path(args.scenario), args.build_dir, tuple(args.set))
+    except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
+        print(f"cpf {verb}: {exc}", file=sys.stderr)
+    except FmuError as exc:
+        print(f"cpf {verb}: {args.scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}')", file=sys.stderr)
+    raise _BadScenario()
+
+
 def _cmd_theory(args) -> int:
     import json
     from theory import format_report
     from .run import load_run, theory_of
-    from .scenario import ScenarioError
-    from .check import fmu_error_line
-    from .fmi import FmuError
     try:
-        _, _, scn, _ = load_run(Path(args.scenario), args.build_dir, tuple(args.set))
-    except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
-        print(f"cpf theory: {exc}", file=sys.stderr)
-        return 2
-    except FmuError as exc:
-        print(f"cpf theory: {args.scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}')", file=sys.stderr)
+        _, _, scn, _ = _load_scenario("theory", args, load_run)
+    except _BadScenario:
         return 2
     try:
         result = theory_of(scn)
@@ -175,18 +187,11 @@ def _cmd_theory(args) -> int:
 
 
 def _cmd_export_ssp(args) -> int:
-    from .check import fmu_error_line
-    from .fmi import FmuError
     from .peers.direct import scenario_direct_system
-    from .scenario import ScenarioError
     from .ssp import DIRECT_NOTE, write_ssp
     try:
-        system, _ = scenario_direct_system(Path(args.scenario), args.build_dir, tuple(args.set))
-    except (ScenarioError, FileNotFoundError, ValueError, KeyError) as exc:
-        print(f"cpf export-ssp: {exc}", file=sys.stderr)
-        return 2
-    except FmuError as exc:
-        print(f"cpf export-ssp: {args.scenario}: {fmu_error_line(exc)} (FMU instance '{exc.instance}')", file=sys.stderr)
+        system, _ = _load_scenario("export-ssp", args, scenario_direct_system)
+    except _BadScenario:
         return 2
     out = write_ssp(system, Path(args.out))
     print(f"cpf export-ssp: {out}: {len(system.instances)} FMU instances, {len(system.connections)} connections; "

@@ -264,7 +264,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
         meta.update(run_id=run_id, zenoh_endpoint=driver.endpoint, **driver.describe())
         (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
         _drive(driver)
-        if getattr(driver, "terminated", None) is not None:   # an FMU ended the run: every row kept
+        if driver.terminated is not None:   # an FMU ended the run: every row kept
             status = "terminated"
     except KeyboardInterrupt as exc:
         status, error = "interrupted", exc
@@ -291,7 +291,7 @@ def run_scenario(scenario_path: Path, options: RunOptions) -> RunOutcome:
                         wall_time=wall, steps=steps_done, status=status,
                         error=None if error is None else (str(error) or type(error).__name__),
                         delivered=delivered)
-    ended = getattr(driver, "terminated", None) if status == "terminated" else None
+    ended = driver.terminated if status == "terminated" else None
     if ended is not None:
         summary["terminated"] = {"instance": ended.instance, "time": ended.reached, "reason": ended.what}
     # Samples refused because they were not signed with the run's key (network/auth.py).

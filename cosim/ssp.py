@@ -47,14 +47,14 @@ def _text(kind: str, value: object) -> str:
 
 def ssd_tree(system: DirectSystem, sources: dict[str, str]) -> ET.ElementTree:
     """The SystemStructureDescription of `system`; `sources`: instance -> its FMU's path in the package."""
-    from .peers.direct import variable_types
+    from .peers.direct import variables
     root = ET.Element(_q(SSD, "SystemStructureDescription"), {"version": "1.0", "name": system.name,
                                                               "generationTool": "cpf-cosim"})
     element = ET.SubElement(root, _q(SSD, "System"), {
         "name": system.name, "description": f"{DIRECT_NOTE}; communication step {system.step!r} s"})
     elements = ET.SubElement(element, _q(SSD, "Elements"))
     for inst in system.instances:
-        types, causality = variable_types(inst.fmu), _causalities(inst.fmu)
+        described = variables(inst.fmu)
         comp = ET.SubElement(elements, _q(SSD, "Component"), {"name": inst.name, "source": sources[inst.name],
                                                               "type": FMU_MIME})
         used = [c.src_var for c in system.connections if c.src == inst.name]
@@ -62,8 +62,9 @@ def ssd_tree(system: DirectSystem, sources: dict[str, str]) -> ET.ElementTree:
         used += [var for name, var in system.record if name == inst.name]   # what a host may want to record
         connectors = ET.SubElement(comp, _q(SSD, "Connectors"))
         for name in dict.fromkeys(used):
-            conn = ET.SubElement(connectors, _q(SSD, "Connector"), {"name": name, "kind": KINDS[causality[name]]})
-            ET.SubElement(conn, _q(SSC, types[name]))
+            kind, causality = described[name]
+            conn = ET.SubElement(connectors, _q(SSD, "Connector"), {"name": name, "kind": KINDS[causality]})
+            ET.SubElement(conn, _q(SSC, kind))
         if inst.start:
             bindings = ET.SubElement(comp, _q(SSD, "ParameterBindings"))
             values = ET.SubElement(ET.SubElement(bindings, _q(SSD, "ParameterBinding")), _q(SSD, "ParameterValues"))
@@ -79,11 +80,6 @@ def ssd_tree(system: DirectSystem, sources: dict[str, str]) -> ET.ElementTree:
     ET.SubElement(root, _q(SSD, "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(float(system.stop_time))})
     ET.indent(root)
     return ET.ElementTree(root)
-
-
-def _causalities(fmu: Path) -> dict[str, str]:
-    from fmpy import read_model_description
-    return {v.name: v.causality for v in read_model_description(str(fmu)).modelVariables}
 
 
 def write_ssp(system: DirectSystem, path: Path) -> Path:

@@ -83,11 +83,15 @@ class _Fmpy:
         shutil.rmtree(self.unzipdir, ignore_errors=True)   # as simulate_fmu does
 
 
-def _fmpy_runs(spec: dict) -> list:
-    step, n = spec["step"], spec["n_steps"]
-    cases = spec["cases"]
+def _runs(spec: dict, series) -> list:
+    """`series(cases, step, n_steps)` per case one after another ("sequence"), or once for all."""
+    step, n, cases = spec["step"], spec["n_steps"], spec["cases"]
     if spec["mode"] == "sequence":
-        return [_fmpy_series([_Fmpy(case, step, n * step, f"m{i}")], step, n)[0] for i, case in enumerate(cases)]
+        return [series([case], step, n)[0] for case in cases]
+    return series(cases, step, n)
+
+
+def _fmpy_cases(cases: list[dict], step: float, n: int) -> list:
     return _fmpy_series([_Fmpy(case, step, n * step, f"m{i}") for i, case in enumerate(cases)], step, n)
 
 
@@ -103,13 +107,6 @@ def _fmpy_series(fmus: list[_Fmpy], step: float, n: int) -> list:
     for f in fmus:
         f.close()
     return out
-
-
-def _libcosim_runs(spec: dict) -> list:
-    step, n = spec["step"], spec["n_steps"]
-    if spec["mode"] == "sequence":
-        return [_libcosim_series([case], step, n)[0] for case in spec["cases"]]
-    return _libcosim_series(spec["cases"], step, n)
 
 
 def _libcosim_series(cases: list[dict], step: float, n: int) -> list:
@@ -169,13 +166,6 @@ def _libcosim_series(cases: list[dict], step: float, n: int) -> list:
     return out
 
 
-def _ecos_runs(spec: dict) -> list:
-    step, n = spec["step"], spec["n_steps"]
-    if spec["mode"] == "sequence":
-        return [_ecos_series([case], step, n)[0] for case in spec["cases"]]
-    return _ecos_series(spec["cases"], step, n)
-
-
 def _ecos_series(cases: list[dict], step: float, n: int) -> list:
     from cosim.peers.ecos import import_ecospy
     ecospy = import_ecospy()
@@ -213,7 +203,7 @@ def main(spec_path: str, out_path: str) -> None:
     spec = json.loads(Path(spec_path).read_text())
     code = 0
     try:
-        runs = {"fmpy": _fmpy_runs, "libcosim": _libcosim_runs, "ecos": _ecos_runs}[spec["host"]](spec)
+        runs = _runs(spec, {"fmpy": _fmpy_cases, "libcosim": _libcosim_series, "ecos": _ecos_series}[spec["host"]])
         import numpy as np
         np.savez(out_path, **{f"case{i}": r for i, r in enumerate(runs)})
     except RuntimeError as exc:

@@ -315,6 +315,7 @@ class DistributedMaster:
         # Steps commanded ahead: capped at the minimum delay (see _run).
         self.window = max(1, min(options.window, plan.min_delay_steps))
         self.steps_done = 0
+        self.terminated = None   # a node reports an FMU's end of the simulation as a failure (for now)
         self.last_exchanged = -1
         self._stop_requested = False
         self._alive: set[str] = set()

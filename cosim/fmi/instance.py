@@ -127,11 +127,9 @@ class InstanceBase:
     def value_getter(self, names: Sequence[str]) -> Callable[[], Sequence[float]]:
         """Current values of `names` as numbers: Real types in one raw call (real_getter), the
         others (Integer, Boolean, enumerations) through fmpy, a call per type; Boolean as 0/1."""
-        names = list(names)
-        kinds = [self.variable(n).type for n in names]
-        if all(k in REAL_TYPES for k in kinds):
+        names, kinds, real_pos = self._kinds(names)
+        if len(real_pos) == len(names):
             return self.real_getter(names)
-        real_pos = [i for i, k in enumerate(kinds) if k in REAL_TYPES]
         real_get = self.real_getter([names[i] for i in real_pos]) if real_pos else None
         typed = self._typed_calls(names, kinds, 0, "value getter")
         out = [0.0] * len(names)
@@ -149,11 +147,9 @@ class InstanceBase:
     def value_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
         """Set `names` from numbers: Real types in one raw call, the others through fmpy (an
         Integer rounded to the nearest, a Boolean true when non-zero)."""
-        names = list(names)
-        kinds = [self.variable(n).type for n in names]
-        if all(k in REAL_TYPES for k in kinds):
+        names, kinds, real_pos = self._kinds(names)
+        if len(real_pos) == len(names):
             return self._plain_real_setter(names)
-        real_pos = [i for i, k in enumerate(kinds) if k in REAL_TYPES]
         real_set = self._plain_real_setter([names[i] for i in real_pos]) if real_pos else None
         typed = self._typed_calls(names, kinds, 1, "value setter")
 
@@ -163,6 +159,12 @@ class InstanceBase:
             for set_, refs, positions, conv in typed:
                 self._call(f"setting {len(refs)} values", lambda: set_(refs, [conv(values[i]) for i in positions]))
         return write
+
+    def _kinds(self, names: Sequence[str]) -> tuple[list[str], list[str], list[int]]:
+        """(names, their FMI types, the positions of the Real ones)."""
+        names = list(names)
+        kinds = [self.variable(n).type for n in names]
+        return names, kinds, [i for i, k in enumerate(kinds) if k in REAL_TYPES]
 
     def _plain_real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
         """The driver's own real setter (a model-exchange driver wraps its public one in events)."""

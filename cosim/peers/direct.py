@@ -93,17 +93,22 @@ def _typed(fmu: Path, values: Mapping[str, Any]) -> dict[str, tuple[str, Any]]:
     return typed
 
 
-_TYPES: dict[Path, dict[str, str]] = {}
+_VARIABLES: dict[Path, dict[str, tuple[str, str]]] = {}
+
+
+def variables(fmu: Path) -> dict[str, tuple[str, str]]:
+    """Variable name -> (FMI type name, causality) of an FMU, read once per file."""
+    key = Path(fmu).resolve()
+    if key not in _VARIABLES:
+        from fmpy import read_model_description
+        _VARIABLES[key] = {v.name: (v.type, v.causality) for v in read_model_description(str(key)).modelVariables
+                           if v.type in FMI_TYPES}
+    return _VARIABLES[key]
 
 
 def variable_types(fmu: Path) -> dict[str, str]:
     """Variable name -> FMI type name (Real, Integer, Boolean, String) of an FMU."""
-    key = Path(fmu).resolve()
-    if key not in _TYPES:
-        from fmpy import read_model_description
-        _TYPES[key] = {v.name: v.type for v in read_model_description(str(key)).modelVariables
-                       if v.type in FMI_TYPES}
-    return _TYPES[key]
+    return {name: kind for name, (kind, _) in variables(fmu).items()}
 
 
 def scenario_direct_system(scenario: Path, build_dir: Path, overrides: tuple[str, ...] = ()):
