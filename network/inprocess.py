@@ -1,7 +1,7 @@
-"""The whole emulated network in one process: the emulator and a port per plan node.
+"""The whole emulated network in one process: the emulator and the stations of the plan's nodes.
 
-The run's key (network/auth.py) is made here and shared with the ports directly; one
-:class:`Intrusions` counter holds what the emulator and every port refused.
+The run's key (network/auth.py) is made here and shared with the stations directly; one
+:class:`Intrusions` counter holds what the emulator and every station refused.
 """
 
 from __future__ import annotations
@@ -14,33 +14,15 @@ import zenoh
 
 from network.auth import Intrusions, RunKey
 from network.emulator import Emulator
-from network.port import Port, connect_all
 from network.schedule import NetworkPlan
+from network.station import Port, Station, connect_all
 from network.trigger import gate_for
-from network.wire import MessageRecord, key_clock
+from network.wire import MessageRecord
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
 
 
 SESSION_LAYOUTS = ("shared", "per-port")
-
-
-class _Remembering:
-    """An opener that remembers the last sample it accepted: every port of the process gets the
-    emulator's watermark of a step, and bytes equal to bytes whose tag was right are genuine
-    (a replay of them is the port's to refuse: watermarks only grow)."""
-
-    def __init__(self, open_: Callable[[bytes], bytes | None]) -> None:
-        self._open = open_
-        self._data: bytes | None = None
-        self._payload: bytes | None = None
-
-    def __call__(self, data: bytes) -> bytes | None:
-        if data == self._data:
-            return self._payload
-        payload = self._open(data)
-        if payload is not None:
-            self._data, self._payload = data, payload
-        return payload
+LOCAL_STATION = "local"   # the one station of the shared layout
 
 
 class InProcessNetwork:
@@ -50,11 +32,11 @@ class InProcessNetwork:
     ``endpoint``), so any Zenoh peer (``cpf monitor``, a test in another process)
     can join the run's key space. ``sessions`` says where the ports are:
 
-    - ``"shared"`` (default): on the emulator's session. Zenoh routes a put to the
-      session's own subscribers synchronously, so a step costs no loopback round
-      trip and no wake-up of Zenoh's I/O threads; remote subscribers still get
-      every sample over TCP.
-    - ``"per-port"``: each port on a session of its own that connects to the
+    - ``"shared"`` (default): one station (``local``) hosting every port, on the emulator's
+      session. Zenoh routes a put to the session's own subscribers synchronously, so a step
+      costs two samples, no loopback round trip and no wake-up of Zenoh's I/O threads;
+      remote subscribers still get every sample over TCP.
+    - ``"per-port"``: a station per port, each on a session of its own that connects to the
       emulator's: every message crosses TCP loopback twice, as between hosts.
 
     Both give the same deliveries and the same records (nothing here depends on
@@ -92,25 +74,28 @@ class InProcessNetwork:
         self._stack = ExitStack()
         try:
             self.session, self.endpoint = self._open_listener()
-            self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record, key=self.key,
+            for name in plan.nodes:
+                self.ports[name] = Port(name, plan.in_sources(name), plan.send_schedule(name),
+                                        gate_for(plan, name) if name in self.triggered else None,
+                                        self.freshness_steps)
+            hosted = ({LOCAL_STATION: list(plan.nodes)} if sessions == "shared"
+                      else {name: [name] for name in plan.nodes})
+            self.emulator = Emulator(self.session, run_id, plan, hosted, on_record, key=self.key,
                                      intrusions=self.intrusions)
             self._stack.callback(self.emulator.close)
-            clock_opener = _Remembering(self.key.opener(key_clock(run_id)))
-            for name in plan.nodes:
+            self.stations: dict[str, Station] = {}
+            for name, nodes in hosted.items():
                 session = self.session
                 if sessions == "per-port":
                     session = zenoh.open(peer_config(connect=[self.endpoint]))
                     self._stack.callback(session.close)
-                port = Port(session, run_id, name, plan.in_sources(name), self.freshness_steps,
-                            plan.send_schedule(name), key=self.key, intrusions=self.intrusions,
-                            clock_opener=clock_opener, gate=gate_for(plan, name) if name in self.triggered else None)
-                self._stack.callback(port.close)
-                self.ports[name] = port
-            self._senders = [(n, p.send) for n, p in self.ports.items() if n not in self.triggered]
-            self._gated = [(n, p.send) for n, p in self.ports.items() if n in self.triggered]
+                station = Station(session, run_id, name, [self.ports[n] for n in nodes], plan.nodes,
+                                  key=self.key, intrusions=self.intrusions)
+                self._stack.callback(station.close)
+                self.stations[name] = station
             self._names = frozenset(self.ports)
-            self._receivers = [(n, p.receive) for n, p in self.ports.items()]
-            connect_all(self.emulator, self.ports.values(), timeout)
+            self._stations = tuple(self.stations.values())
+            connect_all(self.emulator, self._stations, timeout)
         except BaseException:
             self._stack.close()
             raise
@@ -146,27 +131,27 @@ class InProcessNetwork:
             missing = sorted(set(self.ports) - set(values))
             extra = sorted(set(values) - set(self.ports))
             raise ValueError(f"exchange at step {step}: missing values for {missing}, unknown ports {extra}")
-        if positions is None:
-            for name, send in self._senders:
-                send(step, values[name])  # only at the port's send steps
-        else:
-            for name, send in self._senders:
-                send(step, values[name], positions[name])
-        if self._gated:
-            if requests is None or requests.keys() != self.triggered:
-                raise ValueError(f"exchange at step {step}: a request is needed from every triggered node "
-                                 f"{sorted(self.triggered)}, got {sorted(requests or ())}")
-            sent = self.sent
-            for name, send in self._gated:
-                sent[name] = send(step, values[name], None if positions is None else positions[name], requests[name])
+        if self.triggered and (requests is None or requests.keys() != self.triggered):
+            raise ValueError(f"exchange at step {step}: a request is needed from every triggered node "
+                             f"{sorted(self.triggered)}, got {sorted(requests or ())}")
+        for station in self._stations:
+            station.send(step, values, positions, requests)
+        if self.triggered:
+            for station in self._stations:
+                self.sent.update(station.sent)
         timeout = self.timeout
         self.emulator.pump(until_step=step, timeout=timeout)
-        return {name: receive(step, timeout) for name, receive in self._receivers}
+        if len(self._stations) == 1:
+            return self._stations[0].receive(step, timeout)
+        delivered: dict[str, dict[str, tuple[float, int]]] = {}
+        for station in self._stations:
+            delivered.update(station.receive(step, timeout))
+        return delivered
 
     @property
     def published(self) -> int:
         """Messages the ports sent so far (one per node and send step, not per link)."""
-        return sum(p.published for p in self.ports.values())
+        return sum(s.published for s in self.stations.values())
 
     def drain(self, last_step: int, timeout: float | None = None) -> None:
         """Process every message sent up to ``last_step``, so the log holds each of them

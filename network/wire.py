@@ -1,24 +1,37 @@
 """What travels on the wire of a run: key expressions, payload codecs, Zenoh entities.
 
-Key space of one run (``<run_id>``, ``<src>``, ``<dst>``, ``<name>`` are single
-key chunks); payloads are little-endian ``struct`` formats, each followed by the
-16-byte tag of network/auth.py (a stranger's samples fail it):
+The participants of a run are *stations*: the emulator's peers, one per process (a `cpf node`, or
+the ports of an in-process run), each hosting the ports of one or more plan nodes.  A station
+sends one sample per step toward the emulator, whatever number of nodes it hosts, and the
+emulator sends each station one sample back each time the watermark grows: the step's
+deliveries to its nodes and the watermark, together.  ``<run_id>`` and ``<station>`` are single
+key chunks; payloads are little-endian ``struct`` formats, each followed by the 16-byte tag of
+network/auth.py (a stranger's samples fail it):
 
-========================================  =======  ==============================================
-key                                       payload  meaning
-========================================  =======  ==============================================
-``cpf/<run_id>/net/tx/<src>``             ``<qd``  (send_step, value): src's message of send_step
-                                          ``<qdddd`` (send_step, value, x, y, z): with a position
-                                                   (NED m), what an acoustic channel needs
-                                          ``<qdB``, ``<qddddB``: the same from a triggered
-                                                   sender, + its reason code (0: nothing sent
-                                                   at this opportunity; network/trigger.py)
-``cpf/<run_id>/net/rx/<dst>/<src>``       ``<qqd`` (send_step, deliver_step, value): delivered
-``cpf/<run_id>/net/clock``                ``<q``   watermark W: every delivery with
-                                                   deliver_step <= W has been published
-``cpf/<run_id>/net/hello/<name>``         empty    handshake: port <name> asks to join
-``cpf/<run_id>/net/ack/<name>``           empty    handshake: the emulator answers <name>
-========================================  =======  ==============================================
+=====================================  ==================================================================
+key                                    payload
+=====================================  ==================================================================
+``cpf/<run_id>/net/tx/<station>``      the batch of step k: ``<q`` k, then for the m nodes of the
+                                       station that report at k (in the station's order; both ends
+                                       know them from the send schedules: every node every step with
+                                       an acoustic channel) ``m x B`` codes, ``m x d`` values and,
+                                       with an acoustic channel, ``3m x d`` positions (x, y, z NED m,
+                                       node by node). A code is 255 for a node that sends every
+                                       opportunity, else a triggered node's reason (network/trigger.py;
+                                       0: this opportunity silent, no message)
+``cpf/<run_id>/net/rx/<station>``      ``<q`` watermark W (every delivery due at a step <= W is in
+                                       this sample or an earlier one), then entries ``<HHqqd``
+                                       (dst, src: indices into the plan's nodes; send_step,
+                                       deliver_step, value). W grows from sample to sample.
+``cpf/<run_id>/net/hello/<station>``   empty: handshake, the station asks to join
+``cpf/<run_id>/net/ack/<station>``     empty: handshake, the emulator answers it
+``cpf/<run_id>/net/roster``            a queryable of the emulator (no tag): JSON ``{"nodes":
+                                       [...], "stations": {station: [nodes]}}``, how to read the
+                                       indices (``cpf monitor`` asks it)
+=====================================  ==================================================================
+
+A replayed batch repeats a step (tx) or a watermark (rx) already seen, and is dropped; a forged
+one fails its tag.  Both are counted (network/auth.py, ``Intrusions``).
 """
 
 from __future__ import annotations
@@ -29,12 +42,26 @@ from typing import Any, Callable, NamedTuple
 
 import zenoh
 
-TX = struct.Struct("<qd")
-TXP = struct.Struct("<qdddd")
-TXR = struct.Struct("<qdB")        # a triggered sender's report: + reason code (0: silent)
-TXPR = struct.Struct("<qddddB")
-RX = struct.Struct("<qqd")
-CLOCK = struct.Struct("<q")
+UNGATED = 255                       # a batch entry's code: a node that sends every opportunity
+RX_HEAD = struct.Struct("<q")       # the watermark
+RX_ENTRY = struct.Struct("<HHqqd")  # dst, src (plan node indices), send_step, deliver_step, value
+_TX_BATCH: dict[tuple[int, bool], struct.Struct] = {}
+
+
+def tx_batch(m: int, positions: bool) -> struct.Struct:
+    """The layout of a tx batch with ``m`` entries (with positions: an acoustic channel's)."""
+    layout = _TX_BATCH.get((m, positions))
+    if layout is None:
+        layout = _TX_BATCH[(m, positions)] = struct.Struct("<q" + "B" * m + "d" * (4 * m if positions else m))
+    return layout
+
+
+def rx_entries(payload: bytes) -> tuple[int, list[tuple[int, int, int, int, float]]]:
+    """(watermark, entries) of an rx batch's payload (without its tag); ValueError if malformed."""
+    if len(payload) < RX_HEAD.size or (len(payload) - RX_HEAD.size) % RX_ENTRY.size:
+        raise ValueError(f"an rx batch is {RX_HEAD.size} + n x {RX_ENTRY.size} bytes, got {len(payload)}")
+    return RX_HEAD.unpack_from(payload)[0], list(RX_ENTRY.iter_unpack(payload[RX_HEAD.size:]))
+
 
 # Big enough that a receiver never fills a channel between two polls: a full
 # FIFO channel blocks the Zenoh thread feeding it, and with BLOCK congestion
@@ -90,16 +117,16 @@ def chunk(name: str, what: str) -> str:
     return name
 
 
-def key_tx(run_id: str, src: str) -> str:
-    return f"cpf/{run_id}/net/tx/{src}"
+def key_tx(run_id: str, station: str) -> str:
+    return f"cpf/{run_id}/net/tx/{station}"
 
 
-def key_rx(run_id: str, dst: str, src: str) -> str:
-    return f"cpf/{run_id}/net/rx/{dst}/{src}"
+def key_rx(run_id: str, station: str) -> str:
+    return f"cpf/{run_id}/net/rx/{station}"
 
 
-def key_clock(run_id: str) -> str:
-    return f"cpf/{run_id}/net/clock"
+def key_roster(run_id: str) -> str:
+    return f"cpf/{run_id}/net/roster"
 
 
 def key_hello(run_id: str, name: str) -> str:

@@ -27,7 +27,8 @@ that has not joined is waited for, not declared gone. A stranger can still stop 
 the master's departure, not change its numbers.
 The nodes are Zenoh clients of the master's (peer) session, which routes node-to-node samples
 for them (peers would not route for each other with gossip off).
-One exchange per node and communication step, not one per variable.  Commands run up to a
+One exchange per node and communication step, not one per variable (and one network sample each way:
+the node's station batches its vehicles' messages, network/station.py).  Commands run up to a
 window ahead of the last step every node answered (see DistributedMaster._run); a node answers
 its steps in order.
 """
@@ -334,7 +335,9 @@ class DistributedMaster:
         self.key, self.intrusions = RunKey.fresh(), Intrusions()   # handed to the nodes that join
         self.session, self.endpoint = _master_session(options)
         try:
-            self.emulator = Emulator(self.session, run_id, plan, plan.nodes, on_record, key=self.key,
+            # A station per node hosting publications: its process's one batch each way per step.
+            stations = {n: [p.node for p in part.publications] for n, part in self._parts.items() if part.publications}
+            self.emulator = Emulator(self.session, run_id, plan, stations, on_record, key=self.key,
                                      intrusions=self.intrusions)
         except BaseException:
             self.session.close()

@@ -2,7 +2,7 @@
 
 The node announces itself with a liveliness token, receives its share of the System and
 the FMUs themselves from the master (so another host needs only cpf installed), joins the
-network emulator through its own ports, then runs the ordinary Master loop one step per
+network emulator through its station (one batch each way per step), then runs the ordinary Master loop one step per
 command.  It exits by itself when the master's token goes away or no command comes in time.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 import zenoh
 
 from network.auth import TAG_BYTES, Intrusions, JoinSecret, RunKey
-from network.port import Port
+from network.station import Port, Station
 from network.schedule import SendSchedule
 from network.trigger import SendGate
 from network.zenoh_config import session_config
@@ -33,21 +33,16 @@ from .system import Connection, InstanceSpec, Publication, RemoteGroup, Subscrip
 
 
 class _Ports:
-    """The node's side of the network: send this node's values, receive what is due (a triggered
-    node's request with its value; `sent`: whose message left at the last exchange)."""
+    """The node's side of the network: its station sends this node's values in one batch and
+    receives what is due (`sent`: whose message left at the last exchange)."""
 
-    def __init__(self, ports: Mapping[str, Port], timeout: float):
-        self.ports, self.timeout = dict(ports), timeout
-        self.sent: dict[str, bool] = {}
+    def __init__(self, station: Station, timeout: float):
+        self.station, self.timeout = station, timeout
+        self.sent = station.sent
 
     def exchange(self, step, values, positions=None, requests=None):
-        for name, port in self.ports.items():
-            position = None if positions is None else positions[name]
-            if requests is not None and name in requests:
-                self.sent[name] = port.send(step, values[name], position, requests[name])
-            else:
-                port.send(step, values[name], position)
-        return {name: port.receive(step, self.timeout) for name, port in self.ports.items()}
+        self.station.send(step, values, positions, requests)
+        return self.station.receive(step, self.timeout)
 
 
 class _LastRow:
@@ -234,8 +229,8 @@ class _Guard:
 
 @dataclass
 class _Hosted:
-    """What the set-up built: the node's Master, its ports and its node-to-node signals."""
-    ports: dict[str, Port] = field(default_factory=dict)
+    """What the set-up built: the node's Master, its station and its node-to-node signals."""
+    station: Station | None = None
     signals: _Signals | None = None
     master: Master | None = None
     grid: StepGrid | None = None
@@ -245,8 +240,8 @@ class _Hosted:
             self.master.close()
         if self.signals is not None:
             self.signals.close()
-        for port in self.ports.values():
-            port.close()
+        if self.station is not None:
+            self.station.close()
 
 
 class _Inbox:
@@ -290,22 +285,25 @@ def _set_up(hosted: _Hosted, session: zenoh.Session, spec: dict, options: NodeOp
     build_dir = options.build_dir
     fmus = {fname: fmu_cache_path(build_dir, fname, base64.b64decode(blob)) for fname, blob in spec["fmus"].items()}
     system = _system(spec["system"], fmus)
+    ports = []
     for node, sources in spec["sources"].items():
         schedule = SendSchedule(*spec["send"][node])
         gate = None
         if node in spec["triggered"]:   # its law says when: at its schedule's steps, or its MAC's
             chances = spec["triggered"][node]
             gate = SendGate(schedule.sends if chances is None else frozenset(chances).__contains__)
-        port = Port(session, options.run_id, node, sources, spec["freshness_steps"], schedule,
-                    key=guard.key, intrusions=guard.intrusions, gate=gate)
-        hosted.ports[node] = port
-        port.handshake(timeout=options.wait)
+        ports.append(Port(node, sources, schedule, gate, spec["freshness_steps"]))
+    if ports:   # a node hosting no publication has no station
+        hosted.station = Station(session, options.run_id, options.name, ports, spec["nodes"],
+                                 key=guard.key, intrusions=guard.intrusions)
+        hosted.station.handshake(timeout=options.wait)
     hosted.grid = StepGrid(spec["step"], spec["n_steps"])   # the master's grid, as built once there
     master_options = MasterOptions(step=hosted.grid.step, stop_time=spec["stop_time"],
                                    extract_dir=Path(build_dir) / "extracted", progress=False)
     if system.exports or system.imports:
         hosted.signals = _Signals(session, options.run_id, system, spec["step_timeout"], guard.key, guard.intrusions)
-    hosted.master = Master(system, master_options, _Ports(hosted.ports, spec["step_timeout"]), _LastRow(),
+    network = None if hosted.station is None else _Ports(hosted.station, spec["step_timeout"])
+    hosted.master = Master(system, master_options, network, _LastRow(),
                            signals=hosted.signals)
     hosted.master.setup()
 
