@@ -1,11 +1,14 @@
 """Watch a run's network traffic live: a plain Zenoh subscriber on cpf/<run_id>/net/**.
 
 Any Zenoh client can do the same; this one decodes the payloads (network/wire.py
-documents the key space) and prints per-link counts, or every message with `raw`.
+documents the key space: the emulator's rx batches to each station carry the deliveries
+and the watermark) and prints per-link counts, or every message with `raw`. Node names
+come from the emulator's roster (a queryable); without an answer they are shown as ``#i``.
 It stops by itself when the run ends (no traffic for `idle` seconds) or after `duration`.
 """
 from __future__ import annotations
 
+import json
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -14,7 +17,7 @@ from typing import Callable, TextIO
 import zenoh
 
 from .auth import TAG_BYTES
-from .wire import CLOCK, RX
+from .wire import key_roster, rx_entries
 from .zenoh_config import peer_config
 
 
@@ -29,6 +32,19 @@ class Traffic:
         return sum(self.delivered.values())
 
 
+def roster(session: zenoh.Session, run_id: str, timeout: float = 2.0) -> list[str] | None:
+    """The run's node names in plan order, from the emulator's roster queryable (None: no answer)."""
+    for reply in session.get(key_roster(run_id), timeout=timeout):
+        if reply.ok is not None:
+            try:
+                nodes = json.loads(reply.ok.payload.to_bytes())["nodes"]
+            except (ValueError, KeyError, TypeError):
+                continue
+            if isinstance(nodes, list) and all(isinstance(n, str) for n in nodes):
+                return nodes
+    return None
+
+
 def watch(endpoint: str, run_id: str, *, idle: float = 5.0, duration: float | None = None,
           every: float = 1.0, out: TextIO | None = None, raw: bool = False,
           connect_timeout: float = 10.0) -> Traffic:
@@ -38,6 +54,8 @@ def watch(endpoint: str, run_id: str, *, idle: float = 5.0, duration: float | No
     write: Callable[[str], None] = (lambda text: (out.write(text + "\n"), out.flush())) if out else (lambda text: None)
     with zenoh.open(peer_config(connect=[endpoint])) as session:
         sub = session.declare_subscriber(prefix + "**", zenoh.handlers.FifoChannel(65536))
+        nodes = roster(session, run_id, timeout=min(connect_timeout, 2.0))
+        name = (lambda i: nodes[i] if i < len(nodes) else f"#{i}") if nodes else (lambda i: f"#{i}")
         try:
             start = last_seen = last_report = time.monotonic()
             while True:
@@ -56,15 +74,18 @@ def watch(endpoint: str, run_id: str, *, idle: float = 5.0, duration: float | No
                     key = str(sample.key_expr)[len(prefix):]
                     parts = key.split("/")
                     data = sample.payload.to_bytes()
-                    if parts[0] == "rx" and len(parts) == 3 and len(data) == RX.size + TAG_BYTES:
-                        send, deliver, value = RX.unpack_from(data)   # the run's tag follows
-                        link = (parts[2], parts[1])
-                        traffic.delivered[link] += 1
-                        traffic.last_value[link] = (send, value)
-                        if raw:
-                            write(f"{link[0]} -> {link[1]}  sent step {send}  due step {deliver}  gamma {value!r}")
-                    elif parts[0] == "clock" and len(data) == CLOCK.size + TAG_BYTES:
-                        traffic.watermark = max(traffic.watermark, CLOCK.unpack_from(data)[0])
+                    if parts[0] == "rx" and len(parts) == 2 and len(data) >= TAG_BYTES:
+                        try:   # the run's tag follows; a monitor without the key cannot check it
+                            watermark, entries = rx_entries(data[:-TAG_BYTES])
+                        except ValueError:
+                            continue
+                        traffic.watermark = max(traffic.watermark, watermark)
+                        for dst, src, send, deliver, value in entries:
+                            link = (name(src), name(dst))
+                            traffic.delivered[link] += 1
+                            traffic.last_value[link] = (send, value)
+                            if raw:
+                                write(f"{link[0]} -> {link[1]}  sent step {send}  due step {deliver}  gamma {value!r}")
                 if not raw and now - last_report >= every and traffic.total:
                     last_report = now
                     links = "  ".join(f"{s}->{d} {n}" for (s, d), n in sorted(traffic.delivered.items()))

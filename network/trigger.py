@@ -10,7 +10,7 @@ without a request stays silent: the TDMA slot unused, the ALOHA chance let go, t
 with nothing to carry.  A node whose law has no ``transmit`` output has no gate and sends at
 every opportunity, as before.
 
-Pure: no Zenoh, no wall clock; the port (network/port.py) and the acoustic channel's engine see
+Pure: no Zenoh, no wall clock; the station (network/station.py) and the acoustic channel's engine see
 the same opportunities, since both derive them from the plan.
 """
 from __future__ import annotations

@@ -15,24 +15,34 @@ import zenoh
 
 from network.zenoh_config import session_config
 
-TX, RX, CLOCK, CMD, REPLY_HEAD = (struct.Struct(f) for f in ("<qd", "<qqd", "<q", "<q", "<qq"))
+# The wire of network/wire.py, written out here as a stranger would: a tx batch of three nodes
+# that send every opportunity (code 255), an rx batch (watermark, then dst, src, send, deliver,
+# value entries), a node command and reply.
+TX_BATCH, RX_HEAD, RX_ENTRY = (struct.Struct(f) for f in ("<qBBBddd", "<q", "<HHqqd"))
+CMD, REPLY_HEAD = struct.Struct("<q"), struct.Struct("<qq")
 FORGED_GAMMA = 1.0e6
+# The stations a run may have: the in-process run's one, a distributed run's node, a port's own.
+STATIONS = ("local", "node1", "auv2")
 
 
-def forged_samples(run_id: str, k: int, victim: str = "auv2", source: str = "auv1",
-                   node: str = "node1") -> list[tuple[str, bytes]]:
-    """(key, payload) of one round of forgeries at step k: gamma for the
-    coordination laws, a watermark far ahead, handshakes, commands, replies, a set-up."""
+def forged_samples(run_id: str, k: int, node: str = "node1") -> list[tuple[str, bytes]]:
+    """(key, payload) of one round of forgeries at step k: gamma for the coordination laws (a
+    batch toward the emulator and one toward each station, with a watermark far ahead),
+    handshakes, commands, replies, a set-up."""
     base = f"cpf/{run_id}"
     fake_tag = os.urandom(16)
-    return [
-        (f"{base}/net/tx/{victim}", TX.pack(k, FORGED_GAMMA)),
-        (f"{base}/net/tx/{victim}", TX.pack(k + 1, FORGED_GAMMA) + fake_tag),
-        (f"{base}/net/tx/intruder", TX.pack(k, FORGED_GAMMA)),
-        (f"{base}/net/rx/{victim}/{source}", RX.pack(k, k, FORGED_GAMMA) + fake_tag),
-        (f"{base}/net/clock", CLOCK.pack(10**9)),
-        (f"{base}/net/hello/{victim}", b""),
-        (f"{base}/net/ack/{victim}", fake_tag),
+    tx = TX_BATCH.pack(k, 255, 255, 255, FORGED_GAMMA, FORGED_GAMMA, FORGED_GAMMA)
+    rx = RX_HEAD.pack(10**9) + RX_ENTRY.pack(1, 0, k, k, FORGED_GAMMA)
+    forged = [(f"{base}/net/tx/intruder", tx)]
+    for station in STATIONS:
+        forged += [
+            (f"{base}/net/tx/{station}", tx),
+            (f"{base}/net/tx/{station}", TX_BATCH.pack(k + 1, *tx[8:11], FORGED_GAMMA, 0.0, 0.0) + fake_tag),
+            (f"{base}/net/rx/{station}", rx + fake_tag),
+            (f"{base}/net/hello/{station}", b""),
+            (f"{base}/net/ack/{station}", fake_tag),
+        ]
+    return forged + [
         (f"{base}/node/{node}/cmd", CMD.pack(k + 5) + fake_tag),
         (f"{base}/node/{node}/reply", REPLY_HEAD.pack(k, 1) + b"forged failure"),
         (f"{base}/node/{node}/ready", b"forged set-up failure"),

@@ -1,5 +1,5 @@
 """theory.delivered: the graph of neighbours present from a run's deliveries, against the receive
-rule of network.port.Port stated step by step (newest delivered by send step, fresh for
+rule of network.station.Port stated step by step (newest delivered by send step, fresh for
 `freshness` steps), the edge rule of theory.graphs, and streaming in blocks."""
 from __future__ import annotations
 

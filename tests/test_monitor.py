@@ -24,6 +24,8 @@ def test_monitor_sees_the_delivered_messages_of_a_live_run(build_dir, tmp_path):
     # The monitor joins while the FMUs start; it may miss the first messages, never invent any.
     assert 0.5 * summary["messages"]["delivered"] < seen <= summary["messages"]["delivered"]
     assert watermark >= 3000
+    # Names from the emulator's roster: the paper's links, by name.
+    assert {"auv1->auv2", "auv2->auv1", "auv2->auv3", "auv3->auv2"} <= set(re.findall(r"(auv\d->auv\d) \d+", monitor.stdout))
     meta = json.loads((tmp_path / "run.json").read_text())
     assert meta["zenoh_endpoint"].startswith("tcp/127.0.0.1:") and meta["run_id"].startswith("paper-fig5-")
 

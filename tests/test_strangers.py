@@ -61,10 +61,12 @@ def test_stranger_in_process(clean, build_dir, tmp_path):
     keys = summary["intrusions"]["keys"]
     assert summary["intrusions"]["dropped"] == sum(keys.values()) > 0 and stranger.forged > 0
     base = f"cpf/{rid}/net"
-    # Forged gamma at the emulator and at auv2's port, a forged watermark, replays of genuine messages.
-    assert {f"{base}/tx/auv2", f"{base}/tx/intruder", f"{base}/rx/auv2/auv1", f"{base}/clock",
-            f"{base}/hello/auv2"} <= set(keys)
-    assert stranger.replayed > 0 and {f"{base}/tx/auv1", f"{base}/rx/auv1/auv2"} <= set(keys)
+    # Forged batches at the emulator (from the run's one station, from one that is not of the
+    # run) and at the station (gamma and a watermark far ahead), a forged hello; replays of
+    # genuine batches each way are dropped there too.
+    assert {f"{base}/tx/local", f"{base}/tx/intruder", f"{base}/tx/node1", f"{base}/rx/local",
+            f"{base}/hello/local", f"{base}/hello/node1"} <= set(keys)
+    assert stranger.replayed > 0
 
 
 def test_stranger_distributed(clean, build_dir, tmp_path):
@@ -77,8 +79,7 @@ def test_stranger_distributed(clean, build_dir, tmp_path):
     base = f"cpf/{rid}"
     # At the master: forged gamma, replies and set-up failures; at the nodes (reported as they
     # stop): forged deliveries, watermarks, commands and set-ups.
-    assert {f"{base}/net/tx/auv2", f"{base}/net/tx/intruder", f"{base}/node/node1/reply",
+    assert {f"{base}/net/tx/node1", f"{base}/net/tx/intruder", f"{base}/node/node1/reply",
             f"{base}/node/node1/ready"} <= set(keys)
-    assert {f"{base}/net/rx/auv2/auv1", f"{base}/net/clock", f"{base}/node/node1/cmd",
-            f"{base}/node/node1/setup"} <= set(keys)
+    assert {f"{base}/net/rx/node1", f"{base}/node/node1/cmd", f"{base}/node/node1/setup"} <= set(keys)
     assert stranger.replayed > 0

@@ -3,7 +3,7 @@ a run delivered (network.csv's records), for any network model (schedules or an 
 
 A receiver has sender j present at step k iff the newest message of j delivered by k (newest by
 send step) was delivered less than `freshness_steps` steps before k: the rule of
-network.port.Port.receive, which sets the laws' valid flags.  Edges follow THE edge rule of
+network.station.Port.fresh, which sets the laws' valid flags.  Edges follow THE edge rule of
 theory.graphs.  Records arrive as the emulator hands them over, in send-step order, so the
 presence of every step before the newest send step is final and is counted then: memory stays
 bounded by the records in flight, not the run's length.
