@@ -158,6 +158,9 @@ class Emulator:
         self._watermark = min(st.complete for st in self._stations.values()) + self._min_delay
         self._held: list[tuple[int, object, MessageRecord]] = []  # (send_step, order within it, record)
         self._engine = ChannelEngine(plan, plan.nodes) if self._channel else None
+        # One station's batches come in step order, its nodes in plan order: its records are in
+        # canonical order as made.  Several stations' batches of a step arrive in any order.
+        self._sort = self._channel or len(self._stations) > 1
         self._published: int | None = None
         self._hellos: set[str] = set()
         self._entities = Entities()
@@ -332,7 +335,8 @@ class Emulator:
         held = self._held
         if not held:
             return
-        held.sort(key=_record_order)  # stable: a message's links stay in receiver order
+        if self._sort:   # stable: a message's links stay in receiver order
+            held.sort(key=_record_order)
         if done is None or held[-1][0] <= done:
             ready, self._held = held, []
         else:

@@ -1,6 +1,6 @@
 """Shared cases of the acoustic channel tests: plans, vehicle motions, and runs of the channel
-pure (ChannelEngine) or through Zenoh (InProcessNetwork); also run as a script (ports in
-another process): python -m tests.acoustic_cases ENDPOINT RUN_ID SECRET_HEX CASE STEPS."""
+pure (ChannelEngine) or through Zenoh (InProcessNetwork); also run as a script (the stations in
+another process): python -m tests.acoustic_cases ENDPOINT RUN_ID SECRET_HEX CASE STEPS LAYOUT."""
 from __future__ import annotations
 
 import json
@@ -85,30 +85,44 @@ def run_zenoh(net, plan: NetworkPlan, steps: int, motion) -> dict:
     return seen
 
 
-def _ports_elsewhere(endpoint: str, run_id: str, secret: str, case: str, steps: int) -> None:
-    """Every port of the case's plan in this process, on a session of its own per port."""
+def stations_of(plan: NetworkPlan, layout: str) -> dict[str, list[str]]:
+    """Station name -> hosted nodes: "shared" one station (``elsewhere``) hosting every node,
+    "per-port" one station per node, named like it."""
+    if layout == "shared":
+        return {"elsewhere": list(plan.nodes)}
+    if layout == "per-port":
+        return {n: [n] for n in plan.nodes}
+    raise ValueError(f"layout must be 'shared' or 'per-port', got {layout!r}")
+
+
+def _stations_elsewhere(endpoint: str, run_id: str, secret: str, case: str, steps: int, layout: str) -> None:
+    """Every node of the case's plan in this process: in one station on one session ("shared"),
+    or a station per node, each on a session of its own ("per-port")."""
     import zenoh
     from network.auth import RunKey
-    from network.port import Port
+    from network.station import Port, Station
     from network.zenoh_config import peer_config
     plan, key = CASES[case](), RunKey(bytes.fromhex(secret))
-    sessions = [zenoh.open(peer_config(connect=[endpoint])) for _ in plan.nodes]
-    ports = {n: Port(s, run_id, n, plan.in_sources(n), plan.freshness_steps, key=key)
-             for n, s in zip(plan.nodes, sessions)}
-    for p in ports.values():
-        p.handshake(timeout=20.0)
+    hosted = stations_of(plan, layout)
+    sessions = [zenoh.open(peer_config(connect=[endpoint])) for _ in hosted]
+    stations = [Station(s, run_id, name, [Port(n, plan.in_sources(n), freshness_steps=plan.freshness_steps)
+                                          for n in nodes], plan.nodes, key=key)
+                for s, (name, nodes) in zip(sessions, hosted.items())]
+    for st in stations:
+        st.handshake(timeout=20.0)
     seen: dict[str, list] = {n: [] for n in plan.nodes}
     for k in range(steps):
-        for n, p in ports.items():
-            p.send(k, values(n, k), MOTIONS["circling"](n, k * H))
-        for n, p in ports.items():
-            seen[n] += [[k, src, v, s] for src, (v, s) in sorted(p.receive(k, 20.0).items())]
+        for st in stations:
+            st.send(k, {n: values(n, k) for n in st.ports}, {n: MOTIONS["circling"](n, k * H) for n in st.ports})
+        for st in stations:
+            for n, got in st.receive(k, 20.0).items():
+                seen[n] += [[k, src, v, s] for src, (v, s) in sorted(got.items())]
     print(json.dumps(seen), flush=True)
-    for p in ports.values():
-        p.close()
+    for st in stations:
+        st.close()
     for s in sessions:
         s.close()
 
 
 if __name__ == "__main__":
-    _ports_elsewhere(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))
+    _stations_elsewhere(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]), sys.argv[6])

@@ -1,6 +1,7 @@
-"""The acoustic channel through Zenoh: the same seed gives the same records, with the ports on
-the emulator's session, on sessions of their own, and in another process (real Zenoh on
-127.0.0.1, scouting off); each port sees exactly the deliveries the records say, at their step."""
+"""The acoustic channel through Zenoh: the same seed gives the same records, with the nodes in
+one station on the emulator's session, in stations on sessions of their own, and in stations in
+another process (real Zenoh on 127.0.0.1, scouting off); each node sees exactly the deliveries
+the records say, at their step."""
 from __future__ import annotations
 
 import json
@@ -16,7 +17,7 @@ from network.emulator import Emulator
 from network.inprocess import SESSION_LAYOUTS, InProcessNetwork
 from network.auth import RunKey
 from network.zenoh_config import free_tcp_port, loopback_endpoint, peer_config
-from tests.acoustic_cases import CASES, circling, run_engine, run_zenoh
+from tests.acoustic_cases import CASES, circling, run_engine, run_zenoh, stations_of
 from tests.conftest import ROOT
 
 STEPS = 900
@@ -48,19 +49,22 @@ def test_same_seed_same_records_in_process(case: str, sessions: str) -> None:
         assert {"collision", "half-duplex"} <= {r.cause for r in records}
 
 
-def test_same_seed_same_records_with_the_ports_in_another_process() -> None:
+@pytest.mark.parametrize("layout", ["shared", "per-port"])
+def test_same_seed_same_records_with_the_stations_in_another_process(layout: str) -> None:
+    """One station hosting every node on one session, or a station per node each on its own."""
     plan = CASES["aloha"]()
     expected = run_engine(plan, STEPS, circling)
     run_id, key, records = f"ac-{uuid.uuid4().hex[:8]}", RunKey.fresh(), []
     endpoint = loopback_endpoint(free_tcp_port())
+    hosted = stations_of(plan, layout)
     with zenoh.open(peer_config(listen=[endpoint])) as session:
-        emulator = Emulator(session, run_id, plan, plan.nodes, records.append, key=key)
+        emulator = Emulator(session, run_id, plan, hosted, records.append, key=key)
         try:
             proc = subprocess.Popen([sys.executable, "-m", "tests.acoustic_cases", endpoint, run_id,
-                                     key.secret.hex(), "aloha", str(STEPS)],
+                                     key.secret.hex(), "aloha", str(STEPS), layout],
                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             try:
-                emulator.await_ports(plan.nodes, timeout=30.0)
+                emulator.await_stations(hosted, timeout=30.0)
                 deadline = time.monotonic() + 120.0
                 while proc.poll() is None and time.monotonic() < deadline:
                     emulator.pump()
@@ -79,9 +83,21 @@ def test_same_seed_same_records_with_the_ports_in_another_process() -> None:
     assert seen == {dst: [x for x in v if x[0] < STEPS] for dst, v in receipts(expected).items()}
 
 
-def test_a_port_without_positions_is_a_protocol_error() -> None:
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
+def test_a_batch_without_positions_is_a_protocol_error(sessions: str) -> None:
+    """A genuine station's batch without positions is too short for an acoustic channel: the
+    error names the station, the step and the nodes whose positions are missing."""
     from network.wire import NetworkProtocolError
     plan = CASES["tdma"]()
-    with InProcessNetwork(f"ac-{uuid.uuid4().hex[:8]}", plan, lambda r: None, timeout=2.0) as net:
-        with pytest.raises(NetworkProtocolError, match="position"):
-            net.exchange(0, {n: 0.0 for n in plan.nodes})
+    with InProcessNetwork(f"ac-{uuid.uuid4().hex[:8]}", plan, lambda r: None, timeout=2.0,
+                          sessions=sessions) as net:
+        # The watermark starts at 0 (a packet needs airtime): with the stations on sessions of
+        # their own the bad batches of step 0 may first be read when step 1 needs them.
+        with pytest.raises(NetworkProtocolError) as info:
+            for k in range(2):
+                net.exchange(k, {n: 0.0 for n in plan.nodes})
+    message = str(info.value)
+    hosts = {name: station.ports for name, station in net.stations.items()}
+    station = next(name for name in hosts if f"station {name!r}'s batch of step 0 is " in message)
+    assert f"an entry for each of {list(hosts[station])} with its position" in message
+    assert "an acoustic channel needs every node's position every step" in message

@@ -255,7 +255,11 @@ class NetworkLog:
         self._sent = self._delivered = 0
         self._causes: Counter[str] = Counter()
         self._reasons = reasons
-        self._messages: dict[str, set] = {}   # src -> its messages (send step, tx time), for reasons
+        self._messages: dict[str, set] = {}   # src -> its messages (send step, tx time): a channel's
+        # The schedule models' records come in (send step, sender) order, a message's links together:
+        # the last message counted is all the memory that counting them once needs.
+        self._last_message: tuple[str, int] = ("", -1)
+        self._check = 64   # held records at which to look at the clock next
         self._why: Counter[tuple[str, str]] = Counter()   # (src, reason) -> messages
         self._airtime: Counter[str] = Counter()   # src -> s on the air (an acoustic channel's)
         if channel is not None:
@@ -272,8 +276,10 @@ class NetworkLog:
     def __call__(self, record) -> None:  # network.emulator.MessageRecord
         held = self._held
         held.append(record)
-        if len(held) >= self._block or (not len(held) % 64 and time.monotonic() - self._last_write > self._flush_seconds):
-            self._write_held()
+        if len(held) >= self._check:   # once in 64 records: a block full, or time to flush
+            self._check += 64
+            if len(held) >= self._block or time.monotonic() - self._last_write > self._flush_seconds:
+                self._write_held()
 
     @property
     def sent(self) -> int:
@@ -313,6 +319,7 @@ class NetworkLog:
 
     def _write_held(self) -> None:
         held, self._held = self._held, []
+        self._check = 64
         self._last_write = time.monotonic()
         if not held:
             return
@@ -321,18 +328,25 @@ class NetworkLog:
         self._delivered += sum(r.delivered for r in held)
         if self._channel:
             self._causes.update(r.cause for r in held)
-        messages, why, airtime = self._messages, self._why, self._airtime
-        channel = bool(self._channel)
-        for r in held:   # one message reaches every out-link: count it once
-            sent = messages.get(r.src)
-            if sent is None:
-                sent = messages[r.src] = set()
-            key = (r.send_step, r.tx_time) if channel else r.send_step
-            if key not in sent:
-                sent.add(key)
-                why[(r.src, r.reason)] += 1
-                if channel:
+        why = self._why
+        if self._channel:
+            messages, airtime = self._messages, self._airtime
+            for r in held:   # one message reaches every out-link: count it once
+                sent = messages.get(r.src)
+                if sent is None:
+                    sent = messages[r.src] = set()
+                key = (r.send_step, r.tx_time)
+                if key not in sent:
+                    sent.add(key)
+                    why[(r.src, r.reason)] += 1
                     airtime[r.src] += r.airtime
+        else:
+            last_src, last_step = self._last_message
+            for r in held:   # a message's links are consecutive records: count it once
+                if r.send_step != last_step or r.src != last_src:
+                    last_src, last_step = r.src, r.send_step
+                    why[(last_src, r.reason)] += 1
+            self._last_message = (last_src, last_step)
         writer.write(network_lines(held, self._step, bool(self._channel), self._reasons))
         writer.flush()
         for observe in self._observers:
