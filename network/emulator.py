@@ -122,7 +122,8 @@ class Emulator:
     """Relays the stations' batches to their receivers according to a :class:`NetworkPlan`.
 
     ``stations``: station name -> the plan nodes it hosts (every node of the plan exactly once).
-    ``key`` is the run's secret: samples are signed and checked with it; those that fail go to
+    ``on_record`` is called with each record; if it has an ``extend(records)`` method too
+    (cosim.engine.recorder.NetworkLog), that gets each step's records at once instead. ``key`` is the run's secret: samples are signed and checked with it; those that fail go to
     ``intrusions`` (a fresh counter unless one is given)."""
 
     def __init__(
@@ -143,6 +144,7 @@ class Emulator:
         self.intrusions = Intrusions() if intrusions is None else intrusions
         self._hosted = _check_stations(plan, stations)
         self._on_record = on_record
+        self._on_records = getattr(on_record, "extend", None)
         self._min_delay = plan.min_delay_steps
         self._channel = plan.channel is not None
         index = {n: i for i, n in enumerate(plan.nodes)}
@@ -342,6 +344,9 @@ class Emulator:
         else:
             cut = bisect.bisect_right(held, done, key=_send_step_of)
             ready, self._held = held[:cut], held[cut:]
+        if self._on_records is not None:
+            self._on_records([record for _, _, record in ready])
+            return
         on_record = self._on_record
         for _, _, record in ready:
             on_record(record)

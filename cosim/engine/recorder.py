@@ -281,6 +281,15 @@ class NetworkLog:
             if len(held) >= self._block or time.monotonic() - self._last_write > self._flush_seconds:
                 self._write_held()
 
+    def extend(self, records: Sequence) -> None:
+        """Records in order, many at once (what the emulator hands over per step)."""
+        held = self._held
+        held.extend(records)
+        if len(held) >= self._check:
+            self._check = len(held) + 64
+            if len(held) >= self._block or time.monotonic() - self._last_write > self._flush_seconds:
+                self._write_held()
+
     @property
     def sent(self) -> int:
         self._write_held()
@@ -362,6 +371,8 @@ class NetworkLog:
 
 def network_lines(records: Sequence, h: float, channel: bool, reasons: bool = False) -> str:
     """network.csv's lines of `records` (MessageRecords), as network_line writes each one."""
+    if not channel:
+        return _schedule_lines(records, h, reasons)
     if pa is None or len(records) < 16:
         return "".join(network_line(r, h, channel, reasons) for r in records)
     send_step, src, dst, value, delivered, deliver_step, cause, *physics, reason = zip(*records)
@@ -375,6 +386,32 @@ def network_lines(records: Sequence, h: float, channel: bool, reasons: bool = Fa
     if reasons:
         columns.append(pa.array(reason, pa.string()))
     return joined(pc.binary_join_element_wise(pc.binary_join_element_wise(*columns, ","), "", "\n"))
+
+
+def _schedule_lines(records: Sequence, h: float, reasons: bool) -> str:
+    """network_line's text for a schedule model's records, each distinct time and value formatted
+    once: a block's records share their steps, and a message's records (its links, consecutive)
+    share one value object.  Caching by identity is exact (repr(-0.0) differs from repr(0.0), so
+    equal values are not enough); about 0.4 us a record against 2 us column by column."""
+    times: dict[int, str] = {}
+    lines = []
+    last_value, value_text = None, ""
+    for r in records:
+        send_step, value = r.send_step, r.value
+        when = times.get(send_step)
+        if when is None:
+            when = times[send_step] = repr(send_step * h)
+        if value is not last_value:
+            last_value, value_text = value, repr(value)
+        if r.delivered:
+            due = times.get(r.deliver_step)
+            if due is None:
+                due = times[r.deliver_step] = repr(r.deliver_step * h)
+            line = f"{when},{r.src},{r.dst},{value_text},delivered,{due}"
+        else:
+            line = f"{when},{r.src},{r.dst},{value_text},dropped,"
+        lines.append(f"{line},{r.reason}\n" if reasons else line + "\n")
+    return "".join(lines)
 
 
 def network_line(record, h: float, channel: bool, reasons: bool = False) -> str:
