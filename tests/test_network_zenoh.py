@@ -1,4 +1,7 @@
-"""The Zenoh network emulator on 127.0.0.1: deliveries, watermark, handshake, timeouts."""
+"""The Zenoh network emulator on 127.0.0.1: deliveries, watermark, handshake, timeouts.
+
+The wire is batched (network/wire.py): each station sends one tx batch per step and gets one
+rx batch back per watermark; the emulator's roster says which station hosts which node."""
 
 from __future__ import annotations
 
@@ -6,20 +9,25 @@ import json
 import math
 import os
 import random
+import re
 import struct
 import subprocess
 import sys
 import textwrap
 import time
 import uuid
+from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 import pytest
 import zenoh
 
-from network.auth import RunKey
+from network.auth import TAG_BYTES, RunKey
 from network.emulator import Emulator
-from network.inprocess import SESSION_LAYOUTS, InProcessNetwork
-from network.port import Port, connect_all
+from network.inprocess import LOCAL_STATION, SESSION_LAYOUTS, InProcessNetwork
+from network.station import Port, Station, connect_all
 from network.wire import MessageRecord, NetworkProtocolError, NetworkTimeout, key_rx
 from cosim.config import plan_from_config
 from network.schedule import NetworkPlan
@@ -31,6 +39,60 @@ H = 0.1
 STEPS = 300
 
 Delivery = tuple[str, str, int, int]  # (src, dst, send_step, deliver_step)
+
+# An rx batch as network/wire.py documents it, written out here: the watermark, then entries
+# (dst, src: indices into the plan's nodes; send_step, deliver_step, value); the run's tag follows.
+RX_HEAD, RX_ENTRY = struct.Struct("<q"), struct.Struct("<HHqqd")
+
+
+def rx_batch(payload: bytes) -> tuple[int, list[tuple[int, int, int, int, float]]]:
+    """(watermark, entries) of a tagged rx sample's payload."""
+    body = payload[:-TAG_BYTES]
+    assert len(body) >= RX_HEAD.size and (len(body) - RX_HEAD.size) % RX_ENTRY.size == 0, len(payload)
+    return RX_HEAD.unpack_from(body)[0], list(RX_ENTRY.iter_unpack(body[RX_HEAD.size:]))
+
+
+def hosted_by(sessions: str) -> dict[str, list[str]]:
+    """The stations of an InProcessNetwork of NODES and the nodes each hosts."""
+    return {LOCAL_STATION: list(NODES)} if sessions == "shared" else {n: [n] for n in NODES}
+
+
+@dataclass
+class Rig:
+    """An emulator and stations all on one session (``session``): a put reaches every
+    subscriber of its own session inside put, so a station's batch is in the emulator's channel
+    when send returns, whatever number of stations (no timing in the tests that use it)."""
+
+    session: zenoh.Session
+    run_id: str
+    emulator: Emulator
+    stations: dict[str, Station]
+    key: RunKey
+
+    @property
+    def ports(self) -> dict[str, Port]:
+        return {n: p for st in self.stations.values() for n, p in st.ports.items()}
+
+
+@contextmanager
+def one_session(plan: NetworkPlan, hosted: Mapping[str, Sequence[str]],
+                on_record=lambda r: None) -> Iterator[Rig]:
+    rid, key = run_id(), RunKey.fresh()
+    with zenoh.open(peer_config()) as session:
+        emulator = Emulator(session, rid, plan, hosted, on_record, key=key)
+        stations: dict[str, Station] = {}
+        try:
+            for name, nodes in hosted.items():
+                ports = [Port(n, plan.in_sources(n), plan.send_schedule(n), freshness_steps=plan.freshness_steps)
+                         for n in nodes]
+                stations[name] = Station(session, rid, name, ports, plan.nodes, key=key,
+                                         intrusions=emulator.intrusions)
+            connect_all(emulator, stations.values(), timeout=5.0)
+            yield Rig(session, rid, emulator, stations, key)
+        finally:
+            for st in stations.values():
+                st.close()
+            emulator.close()
 
 
 def paper_plan(delay: float = 5.0, gate: str = "receive") -> NetworkPlan:
@@ -145,39 +207,54 @@ WATCHER = textwrap.dedent(
     import json, struct, sys, time
     import zenoh
     endpoint, run_id, limit = sys.argv[1], sys.argv[2], float(sys.argv[3])
+    RX_HEAD, RX_ENTRY, TAG = struct.Struct("<q"), struct.Struct("<HHqqd"), 16   # network/wire.py
     cfg = zenoh.Config()
     for k, v in {"mode": "peer", "listen/endpoints": [], "connect/endpoints": [endpoint],
                  "scouting/multicast/enabled": False, "scouting/gossip/enabled": False}.items():
         cfg.insert_json5(k, json.dumps(v))
-    got, stopped = [], False
+    got, batches, stopped, roster = [], [], False, None
     with zenoh.open(cfg) as s:
         rx = s.declare_subscriber(f"cpf/{run_id}/net/rx/**", zenoh.handlers.FifoChannel(1 << 16))
         stop = s.declare_subscriber(f"cpf/{run_id}/watch/stop", zenoh.handlers.FifoChannel(16))
         ready = s.declare_publisher(f"cpf/{run_id}/watch/ready")
         try:
             deadline = time.monotonic() + limit
+            # The emulator's roster says how to read a batch's node indices.
+            while roster is None and time.monotonic() < deadline:
+                for reply in s.get(f"cpf/{run_id}/net/roster", timeout=1.0):
+                    if reply.ok is not None:
+                        roster = json.loads(reply.ok.payload.to_bytes())
+                time.sleep(0.01)
+            nodes = roster["nodes"]
             next_ready = 0.0
             while time.monotonic() < deadline and not stopped:
                 stopped = stop.try_recv() is not None
                 # Declared before 'ready' is sent: the first ready heard proves we are subscribed.
-                if not got and time.monotonic() >= next_ready:
+                if not batches and time.monotonic() >= next_ready:
                     ready.put(b"")
                     next_ready = time.monotonic() + 0.01
                 while (m := rx.try_recv()) is not None:
-                    _, _, _, _, dst, src = str(m.key_expr).split("/")
-                    send, deliver, value = struct.unpack_from("<qqd", m.payload.to_bytes())  # the run tag follows
-                    got.append([src, dst, send, deliver, struct.pack("<d", value).hex()])
+                    station = str(m.key_expr).split("/")[-1]
+                    body = m.payload.to_bytes()[:-TAG]   # the run tag follows
+                    assert (len(body) - RX_HEAD.size) % RX_ENTRY.size == 0, len(body)
+                    (w,) = RX_HEAD.unpack_from(body)
+                    entries = list(RX_ENTRY.iter_unpack(body[RX_HEAD.size:]))
+                    batches.append([station, w, len(entries)])
+                    for dst, src, send, deliver, value in entries:
+                        got.append([station, nodes[src], nodes[dst], send, deliver, struct.pack("<d", value).hex()])
                 time.sleep(0.0005)
         finally:
             rx.undeclare(); stop.undeclare(); ready.undeclare()
-    print(json.dumps({"stopped": stopped, "got": got}))
+    print(json.dumps({"stopped": stopped, "roster": roster, "batches": batches, "got": got}))
     """
 )
 
 
 @pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
 def test_watcher_in_another_process_sees_every_delivery(sessions: str) -> None:
-    """Also with the ports on the emulator's session: the samples leave the process."""
+    """Also with the stations on the emulator's session: the samples leave the process. The
+    watcher reads the node names from the emulator's roster; each rx batch goes to the station
+    hosting its receivers and carries a growing watermark that covers every delivery due by it."""
     plan = paper_plan(5.0)
     values = random_values(2, STEPS)
     records: list[MessageRecord] = []
@@ -201,6 +278,7 @@ def test_watcher_in_another_process_sees_every_delivery(sessions: str) -> None:
                 ready.undeclare()
             run_lockstep(net, values, STEPS)
             net.emulator.pump(until_step=STEPS - 1 + plan.min_delay_steps, timeout=5.0)
+            final_watermark = net.emulator.watermark
             # Same session as the rx publishers: the stop marker arrives after all of them.
             net.session.put(f"cpf/{rid}/watch/stop", b"", congestion_control=zenoh.CongestionControl.BLOCK)
             out, err = proc.communicate(timeout=20.0)
@@ -211,7 +289,9 @@ def test_watcher_in_another_process_sees_every_delivery(sessions: str) -> None:
     assert proc.returncode == 0, err
     result = json.loads(out)
     assert result["stopped"], "watcher timed out before the stop marker"
-    watched = [tuple(x) for x in result["got"]]
+    hosted = hosted_by(sessions)
+    assert result["roster"] == {"nodes": list(NODES), "stations": hosted}
+    watched = [tuple(x[1:]) for x in result["got"]]
     assert len(watched) == len(set(watched))
     delivered = check_records(plan, records, STEPS)
     expected = {
@@ -221,49 +301,105 @@ def test_watcher_in_another_process_sees_every_delivery(sessions: str) -> None:
     }
     assert len(delivered) > 100
     assert set(watched) == expected
+    # Each delivery in the batch of the station hosting its receiver.
+    assert all(dst in hosted[station] for station, _, dst, *_ in result["got"])
+    # Per station: the watermark grows from batch to batch, and every delivery due at a step
+    # <= W is in the batch carrying W or an earlier one.
+    for station, nodes in hosted.items():
+        marks = [(w, n) for st, w, n in result["batches"] if st == station]
+        assert [w for w, _ in marks] == sorted({w for w, _ in marks}), station
+        assert marks[-1][0] == final_watermark
+        due = sorted(r.deliver_step for r in records if r.delivered and r.dst in nodes)
+        seen = 0
+        for w, n in marks:
+            seen += n
+            assert seen >= sum(d <= w for d in due), (station, w)
+        assert seen == len(due)
 
 
-def test_pump_times_out_naming_the_missing_sender() -> None:
+def test_pump_times_out_naming_the_missing_station() -> None:
+    """Two stations on one session: the one that sent is relayed, the error names only the other
+    (its nodes and its last step); its batch arriving late completes the step."""
     plan = paper_plan(0.0)
-    with InProcessNetwork(run_id(), plan, lambda r: None, timeout=5.0) as net:
-        net.ports["auv1"].send(0, 1.0)
-        net.ports["auv3"].send(0, 3.0)
-        with pytest.raises(NetworkTimeout, match=r"step 0 missing from sender\(s\) auv2 \(last step -1\) "
-                                                 r"after 0.3 s \(needed for watermark >= 0\)") as info:
-            net.emulator.pump(until_step=0, timeout=0.3)
-        assert "auv1" not in str(info.value) and "auv3" not in str(info.value)
-        # The other two were relayed; auv2 arriving late completes the step.
-        net.ports["auv2"].send(0, 2.0)
-        assert net.emulator.pump(until_step=0, timeout=2.0) >= 0
+    records: list[MessageRecord] = []
+    with one_session(plan, {"pair": ["auv1", "auv3"], "middle": ["auv2"]}, records.append) as rig:
+        rig.stations["pair"].send(0, {"auv1": 1.0, "auv3": 3.0})
+        with pytest.raises(NetworkTimeout, match=r"the batch of step 0 missing from station\(s\) middle \(nodes auv2; "
+                                                 r"last step -1\) after 0.3 s \(needed for watermark >= 0\)") as info:
+            rig.emulator.pump(until_step=0, timeout=0.3)
+        assert "pair" not in str(info.value) and "auv1" not in str(info.value) and "auv3" not in str(info.value)
+        assert records == []   # held until step 0 is complete for every station
+        rig.stations["middle"].send(0, {"auv2": 2.0})
+        assert rig.emulator.pump(until_step=0, timeout=2.0) >= 0
+        assert len(records) == 4
 
 
-def test_port_receive_times_out_naming_the_port() -> None:
-    with InProcessNetwork(run_id(), paper_plan(0.0), lambda r: None, timeout=5.0) as net:
-        with pytest.raises(NetworkTimeout, match=r"port 'auv2': no clock >= step 3 from the emulator within 0.2 s "
-                                                 r"\(last watermark seen: -?\d+\)"):
-            net.ports["auv2"].receive(3, timeout=0.2)
+def test_pump_times_out_naming_the_missing_station_across_sessions() -> None:
+    """A station per node, each on a session of its own: auv2's batch is missing."""
+    plan = paper_plan(0.0)
+    with InProcessNetwork(run_id(), plan, lambda r: None, timeout=5.0, sessions="per-port") as net:
+        net.stations["auv1"].send(0, {"auv1": 1.0})
+        net.stations["auv3"].send(0, {"auv3": 3.0})
+        # auv1's and auv3's batches cross loopback: until both are in, they are named too (the
+        # deadline only guards a hang).
+        deadline = time.monotonic() + 10.0
+        while True:
+            with pytest.raises(NetworkTimeout, match=r"the batch of step 0 missing from station\(s\) ") as info:
+                net.emulator.pump(until_step=0, timeout=0.3)
+            if "auv1" not in str(info.value) and "auv3" not in str(info.value):
+                break
+            assert time.monotonic() < deadline, str(info.value)
+        assert re.search(r"missing from station\(s\) auv2 \(nodes auv2; last step -1\) after 0.3 s "
+                         r"\(needed for watermark >= 0\)", str(info.value)), str(info.value)
+        net.stations["auv2"].send(0, {"auv2": 2.0})
+        assert net.emulator.pump(until_step=0, timeout=5.0) >= 0
 
 
-def test_skipped_step_is_a_protocol_error() -> None:
-    with InProcessNetwork(run_id(), paper_plan(5.0), lambda r: None, timeout=5.0) as net:
-        net.ports["auv1"].send(1, 1.0)
-        with pytest.raises(NetworkProtocolError, match=r"'auv1' sent step 1 after step -1"):
-            net.emulator.pump(until_step=60, timeout=2.0)
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
+def test_station_receive_times_out_naming_the_station(sessions: str) -> None:
+    with InProcessNetwork(run_id(), paper_plan(0.0), lambda r: None, timeout=5.0, sessions=sessions) as net:
+        name, ports = ("local", "auv1, auv2, auv3") if sessions == "shared" else ("auv2", "auv2")
+        with pytest.raises(NetworkTimeout, match=rf"station '{name}' \(ports {ports}\): no watermark >= step 3 from "
+                                                 r"the emulator within 0.2 s \(last watermark seen: -?\d+\)"):
+            net.stations[name].receive(3, timeout=0.2)
 
 
-def test_handshake_times_out_naming_the_port() -> None:
+@pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
+def test_skipped_step_is_a_protocol_error(sessions: str) -> None:
+    with InProcessNetwork(run_id(), paper_plan(5.0), lambda r: None, timeout=5.0, sessions=sessions) as net:
+        name = "local" if sessions == "shared" else "auv1"
+        net.stations[name].send(1, {n: 1.0 for n in net.stations[name].ports})
+        with pytest.raises(NetworkProtocolError, match=rf"station '{name}' sent step 1 after step -1, expected step 0"):
+            net.emulator.pump(until_step=60, timeout=5.0)
+
+
+def test_handshake_times_out_naming_the_station() -> None:
+    """A station of another run is never acknowledged (no emulator of its run); one of this run
+    that the emulator does not know says hello, is refused and counted."""
     plan = paper_plan(0.0)
     endpoint = loopback_endpoint(free_tcp_port())
     with zenoh.open(peer_config(listen=[endpoint])) as em_session, zenoh.open(
         peer_config(connect=[endpoint])
     ) as port_session:
         key = RunKey.fresh()
-        emulator = Emulator(em_session, "run-a", plan, NODES, lambda r: None, key=key)
-        lost = Port(port_session, "run-b", "auv2", ("auv1", "auv3"), key=key)  # other run: never acked
+        emulator = Emulator(em_session, "run-a", plan, {"middle": ["auv2"], "pair": ["auv1", "auv3"]},
+                            lambda r: None, key=key)
+        lost = Station(port_session, "run-b", "middle", [Port("auv2", ("auv1", "auv3"))], NODES, key=key)
+        stray = Station(port_session, "run-a", "stray", [Port("auv2", ("auv1", "auv3"))], NODES, key=key)
         try:
-            with pytest.raises(NetworkTimeout, match=r"port\(s\) auv2 not acknowledged within 0.3 s"):
-                connect_all(emulator, [lost], timeout=0.3)
+            with pytest.raises(NetworkTimeout, match=r"station\(s\) middle, stray not acknowledged within 0.3 s"):
+                connect_all(emulator, [lost, stray], timeout=0.3)
+            assert not lost.ready and not stray.ready
+            deadline = time.monotonic() + 10.0   # only guards a hang
+            while "cpf/run-a/net/hello/stray" not in emulator.intrusions.keys:
+                assert time.monotonic() < deadline, "the stray station's hello never arrived"
+                stray.handshake_poll()
+                emulator.serve_handshake()
+                time.sleep(0.005)
+            assert emulator.hellos == frozenset() and not stray.ready
+            assert set(emulator.intrusions.keys) == {"cpf/run-a/net/hello/stray"}
         finally:
+            stray.close()
             lost.close()
             emulator.close()
 
@@ -298,37 +434,39 @@ def test_process_exits_by_itself_after_a_run() -> None:
     assert done.stdout.strip() == "ok"
 
 
-def test_receivers_only_report_their_listed_sources() -> None:
-    # auv2's port lists only auv1 although the plan also links auv3 -> auv2.
+@pytest.mark.parametrize("layout", ["one station", "a station per node"])
+def test_receivers_only_report_their_listed_sources(layout: str) -> None:
+    # auv2's port lists only auv1 although the plan also links auv3 -> auv2: the deliveries from
+    # auv3 reach auv2's station (in its batch) and are dropped by the port.
     plan = paper_plan(0.0, "receive")
     endpoint = loopback_endpoint(free_tcp_port())
+    hosted = {"trio": list(NODES)} if layout == "one station" else {n: [n] for n in NODES}
+    listens = {"auv1": ("auv2",), "auv2": ("auv1",), "auv3": ("auv2",)}
     sessions = [zenoh.open(peer_config(listen=[endpoint]))]
     try:
-        sessions += [zenoh.open(peer_config(connect=[endpoint])) for _ in NODES]
+        sessions += [zenoh.open(peer_config(connect=[endpoint])) for _ in hosted]
         key = RunKey.fresh()
-        emulator = Emulator(sessions[0], "only", plan, NODES, lambda r: None, key=key)
-        ports = [
-            Port(sessions[1], "only", "auv1", ("auv2",), key=key),
-            Port(sessions[2], "only", "auv2", ("auv1",), key=key),
-            Port(sessions[3], "only", "auv3", ("auv2",), key=key),
-        ]
+        emulator = Emulator(sessions[0], "only", plan, hosted, lambda r: None, key=key)
+        stations = [Station(session, "only", name, [Port(n, listens[n]) for n in nodes], NODES, key=key)
+                    for session, (name, nodes) in zip(sessions[1:], hosted.items())]
         try:
-            connect_all(emulator, ports, timeout=5.0)
+            connect_all(emulator, stations, timeout=5.0)
             for k in range(80):  # 75..79 are up
-                for i, p in enumerate(ports):
-                    p.send(k, float(i))
+                for st in stations:
+                    st.send(k, {n: float(NODES.index(n)) for n in st.ports})
                 emulator.pump(until_step=k, timeout=5.0)
-                got = [p.receive(k, timeout=5.0) for p in ports]
-            assert got[1] == {"auv1": (0.0, 79)}
-            assert got[0] == {"auv2": (1.0, 79)}
+                got = {n: fresh for st in stations for n, fresh in st.receive(k, timeout=5.0).items()}
+            assert got["auv2"] == {"auv1": (0.0, 79)}
+            assert got["auv1"] == {"auv2": (1.0, 79)}
+            assert got["auv3"] == {"auv2": (1.0, 79)}
         finally:
-            for p in ports:
-                p.close()
+            for st in stations:
+                st.close()
             emulator.close()
     finally:
         for s in sessions:
             s.close()
-    assert key_rx("only", "auv2", "auv3") == "cpf/only/net/rx/auv2/auv3"
+    assert key_rx("only", "trio") == "cpf/only/net/rx/trio"
 
 
 # --- random loss, jitter, send periods, freshness through Zenoh --------------------------
@@ -391,16 +529,21 @@ def test_loss_jitter_send_period_and_freshness_through_zenoh() -> None:
                 assert stale > 50  # the freshness window kept messages present
                 net.drain(STEPS - 1)
                 net.session.put(f"cpf/{rid}/watch/stop", b"", congestion_control=zenoh.CongestionControl.BLOCK)
-                watched, stopped = set(), False
+                watched, stopped, last_w, batches = set(), False, -(2**63), 0
                 deadline = time.monotonic() + 10.0
                 while not stopped:
                     assert time.monotonic() < deadline, "stop marker never arrived"
                     while (m := rx.try_recv()) is not None:
-                        *_, dst, src = str(m.key_expr).split("/")
-                        send, deliver, value = struct.unpack_from("<qqd", m.payload.to_bytes())  # the run tag follows
-                        assert struct.pack("<d", value) == struct.pack("<d", values[src][send])
-                        assert (src, dst, send, deliver) not in watched
-                        watched.add((src, dst, send, deliver))
+                        assert str(m.key_expr) == f"cpf/{rid}/net/rx/{LOCAL_STATION}"   # the one station
+                        w, entries = rx_batch(m.payload.to_bytes())
+                        assert w > last_w   # one batch per watermark, growing
+                        last_w = w
+                        batches += 1
+                        for dst_i, src_i, send, deliver, value in entries:
+                            src, dst = NODES[src_i], NODES[dst_i]
+                            assert struct.pack("<d", value) == struct.pack("<d", values[src][send])
+                            assert (src, dst, send, deliver) not in watched
+                            watched.add((src, dst, send, deliver))
                     while (m := probe.try_recv()) is not None:
                         stopped |= str(m.key_expr).endswith("/stop")
                     time.sleep(0.001)
@@ -412,6 +555,7 @@ def test_loss_jitter_send_period_and_freshness_through_zenoh() -> None:
         sent = {n: list(plan.send_schedule(n).steps(0, STEPS)) for n in NODES}
         assert net.published == sum(len(v) for v in sent.values())
         assert net.ports["auv3"].published == len(sent["auv3"]) == 100
+        assert last_w == net.emulator.watermark and 0 < batches <= STEPS + 1
     delivered = check_records(plan, records, STEPS)
     assert watched == delivered == predicted(plan, STEPS)
     assert len(records) == 2 * sum(len(v) for v in sent.values())
@@ -427,58 +571,80 @@ def test_loss_jitter_send_period_and_freshness_through_zenoh() -> None:
 
 
 def test_watermark_and_protocol_with_send_periods() -> None:
+    """A station per node (all on one session): a station sends a batch only at its node's send
+    steps, the watermark follows the slowest, and a skipped send step breaks the protocol."""
     cfg = {"topology": [["auv1", "auv2"], ["auv2", "auv3"]],
            "send": {"periods": {"auv1": 0.5, "auv3": 0.3}, "offsets": {"auv1": 0.2}}}
     plan = plan_from_config(cfg, NODES, H)  # auv1 at 2, 7, 12...; auv2 every step; auv3 at 0, 3, 6...
-    with InProcessNetwork(run_id(), plan, lambda r: None, timeout=5.0) as net:
-        em, ports = net.emulator, net.ports
+    with one_session(plan, {n: [n] for n in NODES}) as rig:
+        em, st = rig.emulator, rig.stations
+        tx = rig.session.declare_subscriber(f"cpf/{rig.run_id}/net/tx/**", zenoh.handlers.FifoChannel(1024))
+
+        def batches() -> list[tuple[str, int]]:
+            """(station, step) of the tx batches sent since the last call."""
+            out = []
+            while (m := tx.try_recv()) is not None:
+                out.append((str(m.key_expr).split("/")[-1], int.from_bytes(m.payload.to_bytes()[:8], "little")))
+            return out
+
         assert em.watermark == -1  # auv2 and auv3 have sent nothing; auv1 is complete up to 1
-        assert ports["auv1"].send(0, 1.0) is False and ports["auv1"].send(1, 1.0) is False
-        ports["auv2"].send(0, 2.0)
-        ports["auv3"].send(0, 3.0)
+        st["auv1"].send(0, {"auv1": 1.0})
+        st["auv1"].send(1, {"auv1": 1.0})
+        assert batches() == [] and rig.ports["auv1"].published == 0   # not its send steps: no batch
+        st["auv2"].send(0, {"auv2": 2.0})
+        st["auv3"].send(0, {"auv3": 3.0})
+        assert batches() == [("auv2", 0), ("auv3", 0)]
         assert em.pump(until_step=0, timeout=2.0) == 0
-        ports["auv2"].send(1, 2.0)
+        st["auv2"].send(1, {"auv2": 2.0})
         assert em.pump(until_step=1, timeout=2.0) == 1  # auv3 is complete up to 2, auv1 up to 1
-        ports["auv2"].send(2, 2.0)
-        with pytest.raises(NetworkTimeout, match=r"step 2 missing from sender\(s\) auv1 \(last step -1\) after"):
+        st["auv2"].send(2, {"auv2": 2.0})
+        with pytest.raises(NetworkTimeout, match=r"the batch of step 2 missing from station\(s\) auv1 \(nodes auv1; "
+                                                 r"last step -1\) after"):
             em.pump(until_step=2, timeout=0.3)
-        assert ports["auv3"].send(2, 3.0) is False  # not a send step of auv3: nothing happens
-        ports["auv1"].send(2, 1.0)
+        st["auv3"].send(2, {"auv3": 3.0})   # not a send step of auv3: nothing happens
+        assert batches() == [("auv2", 1), ("auv2", 2)]
+        st["auv1"].send(2, {"auv1": 1.0})
         assert em.pump(until_step=2, timeout=2.0) == 2  # now auv2 (2) is the slowest
         for k in range(3, 7):
-            ports["auv2"].send(k, 2.0)
-        ports["auv3"].send(3, 3.0)
+            st["auv2"].send(k, {"auv2": 2.0})
+        st["auv3"].send(3, {"auv3": 3.0})
         assert em.pump(until_step=5, timeout=2.0) == 5  # auv3 complete up to 5, auv1 up to 6
-        # A sender skipping one of its send steps breaks the protocol.
-        ports["auv3"]._publish(9, 3.0)  # signed, but 6 is due first
-        with pytest.raises(NetworkProtocolError, match=r"'auv3' sent step 9 after step 3, expected step 6"):
+        assert Counter(name for name, _ in batches()) == {"auv1": 1, "auv2": 4, "auv3": 1}
+        assert [rig.ports[n].published for n in NODES] == [1, 7, 2]
+        # A station skipping one of its send steps breaks the protocol.
+        st["auv3"].send(9, {"auv3": 3.0})  # signed, but 6 is due first
+        with pytest.raises(NetworkProtocolError, match=r"station 'auv3' sent step 9 after step 3, expected step 6"):
             em.pump(until_step=6, timeout=2.0)
+        tx.undeclare()
 
 
 def test_records_are_in_canonical_order_whatever_the_arrival_order() -> None:
     plan = paper_plan(0.5)
     records: list[MessageRecord] = []
-    with InProcessNetwork(run_id(), plan, records.append, timeout=5.0) as net:
+    with InProcessNetwork(run_id(), plan, records.append, timeout=5.0, sessions="per-port") as net:
+        last = {name: st for name, st in net.emulator._stations.items()}   # the emulator's view of each station
         for name in ("auv3", "auv2"):  # auv1 comes last
             for k in range(3):
-                net.ports[name].send(k, 0.0)
+                net.stations[name].send(k, {name: 0.0})
         deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and min(net.emulator._last[n] for n in ("auv2", "auv3")) < 2:
+        while time.monotonic() < deadline and min(last[n].last for n in ("auv2", "auv3")) < 2:
             net.emulator.pump()
             time.sleep(0.001)
-        assert records == []  # held: step 0 is not complete for every sender yet
+        assert min(last[n].last for n in ("auv2", "auv3")) == 2
+        assert records == []  # held: step 0 is not complete for every station yet
         for k in range(3):
-            net.ports["auv1"].send(k, 0.0)
+            net.stations["auv1"].send(k, {"auv1": 0.0})
         net.emulator.pump(until_step=2 + plan.min_delay_steps, timeout=2.0)
         assert [(r.send_step, r.src, r.dst) for r in records] == [
             (k, src, dst) for k in range(3) for src, dst in
             [("auv1", "auv2"), ("auv2", "auv1"), ("auv2", "auv3"), ("auv3", "auv2")]
         ]
-        net.ports["auv3"].send(3, 0.0)
+        net.stations["auv3"].send(3, {"auv3": 0.0})
         deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and net.emulator._last["auv3"] < 3:
+        while time.monotonic() < deadline and last["auv3"].last < 3:
             net.emulator.pump()
             time.sleep(0.001)
+        assert last["auv3"].last == 3
         assert len(records) == 12  # step 3 is held: auv1 and auv2 have not sent it
     # Closing hands over what is still held.
     assert [(r.send_step, r.src) for r in records[12:]] == [(3, "auv3")]
@@ -525,10 +691,11 @@ def test_cosim_equals_the_reference_with_loss_jitter_periods_and_freshness(cpf, 
 
 @pytest.mark.parametrize("sessions", SESSION_LAYOUTS)
 def test_a_stranger_forging_and_replaying_changes_nothing_and_is_counted(sessions: str) -> None:
-    """A foreign session on the emulator's endpoint forges gamma (tx and rx), a watermark
-    far ahead and handshakes every step, and replays every genuine sample it sees: the
-    deliveries and records are those of the undisturbed run, and every forgery is counted."""
-    from tests.stranger import Stranger, forged_samples
+    """A foreign session on the emulator's endpoint forges gamma (tx batches as the run's station,
+    as stations not of the run and as a station of no name, rx batches), a watermark far ahead and
+    handshakes every step, and replays every genuine sample it sees: the deliveries and records
+    are those of the undisturbed run, and every forged or replayed batch is counted."""
+    from tests.stranger import STATIONS, Stranger, forged_samples
 
     plan = paper_plan(0.5)
     values = random_values(5, STEPS)
@@ -538,6 +705,7 @@ def test_a_stranger_forging_and_replaying_changes_nothing_and_is_counted(session
         net.drain(STEPS - 1)
     records: list[MessageRecord] = []
     rid = run_id()
+    base = f"cpf/{rid}/net"
     with InProcessNetwork(rid, plan, records.append, timeout=5.0, sessions=sessions) as net:
         stranger = Stranger(net.endpoint, rid)
         try:
@@ -548,29 +716,44 @@ def test_a_stranger_forging_and_replaying_changes_nothing_and_is_counted(session
                 seen |= run_lockstep_step(net, values, k)
                 stranger.replay_seen()
             net.drain(STEPS - 1)
-            # Every forgery reaches the emulator's session (the ports on it in "shared") in the
-            # order sent; wait until the last round is counted (the deadline only guards a hang).
-            last = (f"cpf/{rid}/net/tx/intruder", f"cpf/{rid}/net/hello/auv2")
+            # What the stranger sent (forged and replayed; distinct payloads) on each key that a
+            # subscriber of the run reads and counts every sample of: every tx key at the emulator,
+            # in "shared" the station's rx key (the station is on the session the stranger reached).
+            sent = Counter(key for key, _ in stranger._seen)
+            counted = {key: n for key, n in sent.items()
+                       if key.startswith(f"{base}/tx/") or (sessions == "shared" and key == f"{base}/rx/local")}
+            hellos = {f"{base}/hello/{s}": STEPS for s in STATIONS}   # the same payload each round
+            # It all reaches the emulator's session in the order sent; wait until counted (the
+            # deadline only guards a hang).
             deadline = time.monotonic() + 10.0
-            while min(net.intrusions.keys.get(k, 0) for k in last) < STEPS and time.monotonic() < deadline:
+            while any(net.intrusions.keys.get(k, 0) < n for k, n in {**counted, **hellos}.items()):
+                assert time.monotonic() < deadline, "the stranger's samples were not all counted"
                 net.emulator.pump()
-                for port in net.ports.values():
-                    port.receive(STEPS - 1)
+                for station in net.stations.values():
+                    station.receive(STEPS - 1)
                 time.sleep(0.01)
         finally:
             stranger.stop()
     assert seen == seen_clean and records == clean
     keys = net.intrusions.keys
-    base = f"cpf/{rid}/net"
-    assert keys[f"{base}/tx/intruder"] == STEPS and keys[f"{base}/hello/auv2"] == STEPS
-    assert keys[f"{base}/tx/auv2"] >= 2 * STEPS          # + the replays of auv2's genuine messages
-    assert stranger.replayed > STEPS
-    if sessions == "shared":   # the ports are on the session the stranger reached
-        assert keys[f"{base}/rx/auv2/auv1"] >= STEPS and keys[f"{base}/clock"] >= STEPS
-        assert f"{base}/ack/auv2" not in keys   # nobody listens for acks after the handshake
-    assert net.intrusions.dropped == sum(keys.values()) and set(keys) <= {
-        f"{base}/{k}" for k in ("tx/intruder", "tx/auv1", "tx/auv2", "tx/auv3", "hello/auv2", "ack/auv2",
-                                "clock", "rx/auv1/auv2", "rx/auv2/auv1", "rx/auv2/auv3", "rx/auv3/auv2")}
+    # Exactly what was sent: a forged batch toward the emulator, a replayed one, a forged one to
+    # the station, a hello from a stranger, each counted once.
+    assert {k: keys[k] for k in counted} == counted
+    assert {k: keys[k] for k in hellos} == hellos
+    assert keys[f"{base}/tx/intruder"] == STEPS
+    for station in STATIONS:   # tagless and tagged with a random tag, at every round
+        assert keys[f"{base}/tx/{station}"] >= 2 * STEPS
+    assert stranger.replayed > 0
+    if sessions == "shared":   # the station is on the session the stranger reached: it saw the batches
+        replayed_tx = sent[f"{base}/tx/local"] - 2 * STEPS
+        replayed_rx = sent[f"{base}/rx/local"] - STEPS
+        assert replayed_tx > STEPS // 2 and replayed_rx > STEPS // 2   # genuine batches, replayed and counted
+        assert stranger.replayed > STEPS
+    assert not any("/ack/" in k for k in keys)   # nobody listens for acks after the handshake
+    genuine = set(net.stations)
+    assert net.intrusions.dropped == sum(keys.values()) and set(keys) <= (
+        {f"{base}/tx/intruder"} | {f"{base}/{kind}/{s}" for s in STATIONS for kind in ("tx", "hello")}
+        | {f"{base}/{kind}/{s}" for s in genuine for kind in ("tx", "rx")})
 
 
 def run_lockstep_step(net: InProcessNetwork, values: dict[str, list[float]], k: int) -> set[Delivery]:
