@@ -29,7 +29,8 @@ processed station s's batch of step ``L_s``, s's messages of every step up to ``
 next_s(L_s + 1) - 1`` are complete (``next_s``: the first step at which one of its nodes sends;
 ``C_s = next_s(0) - 1`` before its first batch), and no future delivery can be due before
 ``min_s C_s + 1 + min_delay``: ``W = min_s C_s + min_delay``. A station gets its deliveries and
-W in one sample, sent when W grows (deliveries due later wait for a later one): one per step.
+W in one sample, sent when W grows (with every delivery decided so far, also those due later): one
+per step.
 With a delay of at least one step W runs ahead of the receivers and nobody waits; with zero
 delay every step costs one loopback round trip.
 

@@ -166,7 +166,7 @@ class Station:
                 return True
             self.intrusions.drop(self._ack_key, "an ack that is not from the run's emulator")
         now = time.monotonic()
-        if now >= self._next_hello and self._tx.matching_status:
+        if now >= self._next_hello and self._tx.matching_status.matching:
             self._hello.put(self._hello_payload)
             self._next_hello = now + HELLO_PERIOD_S
         return False
