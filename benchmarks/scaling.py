@@ -5,7 +5,9 @@ delay 2 s, links down half of every 20 s), run in a child process of its own (it
 instantiated there, numba / C kernels warm from a 10 s run first), in process with the default
 shared Zenoh session. Timed: the master loop alone (`Master.step_once`, every step), and inside
 it the network exchange; set-up (instantiating 2n FMUs) and the end (summary, plots off) are not
-per-step costs and are left out. Sizes and repeats are interleaved, so a slow minute of a shared
+per-step costs and are left out. Then, in the same child, the monolithic reference of the same
+fleet (cosim.reference: the same physics kernels and results.csv, no FMI, no network): how much
+of the growth the physics has by itself. Sizes and repeats are interleaved, so a slow minute of a shared
 machine hits every size alike; best of --repeat.
 
     .venv/bin/python benchmarks/scaling.py [--sizes 3 100] [--stop-time 60] [--repeat 2]
@@ -53,6 +55,12 @@ def timed_exchange(self, *args, **kwargs):
 master.Master.step_once, InProcessNetwork.exchange = timed_step, timed_exchange
 outcome = run_scenario(scenario, RunOptions(out_dir=out / "run", build_dir=build, progress=False, plots=False))
 assert outcome.error is None, outcome.error
+from cosim.reference import run_reference
+from cosim.run import load_run
+scn = load_run(scenario, build)[2]
+t = clock()
+run_reference(scn, out / "reference.csv")
+spent["reference"] = clock() - t
 print(json.dumps(spent))
 sys.stdout.flush()
 hard_exit(0)
@@ -90,20 +98,27 @@ def main() -> None:
     base = args.sizes[0]
     figures = {}
     print(f"ring fleets, {args.stop_time:g} s simulated, best of {args.repeat}, us per vehicle-step (this run):")
-    print(f"{'vehicles':>9} {'steps':>6} {'loop':>8} {'exchange':>9} {'net share':>9} {'vs ' + str(base):>7}")
+    print(f"{'vehicles':>9} {'steps':>6} {'loop':>8} {'exchange':>9} {'net share':>9} {'vs ' + str(base):>7} "
+          f"{'reference':>9} {'vs ' + str(base):>7}")
     for n in args.sizes:
         b = best[n]
         per = b["loop"] / (n * b["steps"]) * 1e6
         ex = b["exchange"] / (n * b["steps"]) * 1e6
-        figures[n] = {"us_per_vehicle_step": per, "exchange_us_per_vehicle_step": ex, "steps": b["steps"]}
+        ref = b["reference"] / (n * b["steps"]) * 1e6
+        figures[n] = {"us_per_vehicle_step": per, "exchange_us_per_vehicle_step": ex, "steps": b["steps"],
+                      "reference_us_per_vehicle_step": ref}
     for n in args.sizes:
         f = figures[n]
         ratio = f["us_per_vehicle_step"] / figures[base]["us_per_vehicle_step"]
         f["ratio"] = ratio
+        f["reference_ratio"] = f["reference_us_per_vehicle_step"] / figures[base]["reference_us_per_vehicle_step"]
         print(f"{n:>9} {f['steps']:>6} {f['us_per_vehicle_step']:>8.1f} {f['exchange_us_per_vehicle_step']:>9.1f} "
-              f"{f['exchange_us_per_vehicle_step'] / f['us_per_vehicle_step']:>9.1%} {ratio:>7.2f}")
+              f"{f['exchange_us_per_vehicle_step'] / f['us_per_vehicle_step']:>9.1%} {ratio:>7.2f} "
+              f"{f['reference_us_per_vehicle_step']:>9.1f} {f['reference_ratio']:>7.2f}")
     last = args.sizes[-1]
-    print(f"{last} vs {base} vehicles per vehicle-step: {figures[last]['ratio']:.2f}x (target <= 1.1)")
+    print(f"{last} vs {base} vehicles per vehicle-step: {figures[last]['ratio']:.2f}x (target <= 1.1); the monolithic "
+          f"reference alone {figures[last]['reference_ratio']:.2f}x; co-simulation over reference growth "
+          f"{figures[last]['ratio'] / figures[last]['reference_ratio']:.2f}")
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2) + "\n")
 

@@ -72,8 +72,11 @@ _Out30, _Out8, _Out5, _Out2 = c_double * N_OUTPUTS, c_double * 8, c_double * 5, 
 # parameter arrays (vehicle, path, gains) come back at every call: their addresses are kept,
 # id -> (array, address), holding the array so its id is not reused (and its buffer not
 # resized: numpy refuses to resize a referenced array) while it is here.
+# Every instance of an FMU in a process shares this module, so the bound is per process: four
+# arrays per vehicle, a 100-vehicle fleet 400 (at 64 the cache was emptied all the time and
+# every call paid the full check, ~9 us a vehicle-step: benchmarks/scaling.py).
 _params: dict[int, tuple[np.ndarray, int]] = {}
-_PARAMS_MAX = 64
+_PARAMS_MAX = 1 << 14
 _char_view = ctypes.c_char.from_buffer
 
 

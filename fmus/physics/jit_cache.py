@@ -54,7 +54,7 @@ def kernels_backend() -> str:
     """The kernels the physics runs: $CPF_KERNELS (c, numba or python) when set; else python
     with CPF_NO_JIT=1; else c when a C compiler is on hand (cc/gcc on PATH or $CC) or the C
     library is already cached (measured: the same step cost as numba, and a first compile of
-    well under a second against ~11 s of CPU; README, Performance); else numba if installed."""
+    well under a second against ~11 s of CPU; docs/performance.md); else numba if installed."""
     choice = os.environ.get(KERNELS_ENV, "").strip().lower()
     if choice:
         if choice not in BACKENDS:
