@@ -73,9 +73,13 @@ class CpfAuv(FastRealGetters, Fmi2Slave):
         setup = self._setup
         if not cl.JIT_ENABLED or setup.mission:  # current or navigation: their slots too
             return lambda y, v_r: cl.advance(y, v_r, step_size, setup)
-        closed_loop_advance = cl.compiled_kernels().closed_loop_advance   # C or numba
+        kernels = cl.compiled_kernels()   # C or numba
         n, dt = cl.sub_steps(step_size, setup.internal_step)
         args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, cl.ENV_ZERO)
+        bound = getattr(kernels, "closed_loop_stepper", None)   # C: the parameters bound once
+        if bound is not None:
+            return bound(dt, n, *args)
+        closed_loop_advance = kernels.closed_loop_advance
 
         def advance(y, v_r):
             y, out = closed_loop_advance(y, float(v_r), dt, n, *args)

@@ -157,3 +157,29 @@ def test_controller_target_and_error_kernels_follow_the_readable_ones(K, family)
         g_p = split.target_advance_py(gamma, eta, x, 0.4, 0.1, 0.05, cl.PF_TYPE_I, *s)
         assert close(g_k, g_p) < REL
         assert close(K.true_errors(x, gamma, setup.path), split.true_errors_py(x, gamma, setup.path)) < REL
+
+
+def test_the_bound_c_stepper_is_closed_loop_advance_bit_for_bit_and_keeps_the_previous_state():
+    """ckernels.closed_loop_stepper (CpfAuv's step with the C backend): the same bytes as
+    closed_loop_advance step after step, fed its own output or a foreign array; the state it
+    returned one call earlier is still intact (an FMU keeps it for a failed step)."""
+    if cbuild.compiler() is None and not cbuild.library_path().exists():
+        pytest.skip("no C compiler")
+    from fmus.physics import ckernels as C
+    setup = cl.auv_setup(start_on({"pf_type": 1, "v_L": 0.4}))
+    n, dt = cl.sub_steps(0.1, setup.internal_step)
+    args = (setup.pf_type, setup.vehicle, setup.vehicle, setup.path, setup.control, ENV)
+    step = C.closed_loop_stepper(dt, n, *args)
+    y_ref = y_bound = setup.y0[0:cl.N_CLOSED].copy()
+    previous = None
+    for k in range(40):
+        v_r = 0.5 - 0.1 * np.sin(0.05 * k)
+        y_ref, out_ref = C.closed_loop_advance(y_ref, v_r, dt, n, *args)
+        if k == 20:   # a copy, not the stepper's own buffer: the other path
+            y_bound = y_bound.copy()
+        kept = None if previous is None else previous.copy()
+        y_bound, out_bound = step(y_bound, v_r)
+        assert y_bound.tobytes() == y_ref.tobytes() and np.array(out_bound).tobytes() == out_ref.tobytes(), k
+        if kept is not None:
+            assert previous.tobytes() == kept.tobytes(), k
+        previous = y_bound

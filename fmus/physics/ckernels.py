@@ -122,6 +122,32 @@ def closed_loop_advance(y, v_r, dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, 
     return _frombuffer(buf, _F8, _N_CLOSED), _frombuffer(buf, _F8, N_OUTPUTS, 8 * _N_CLOSED)
 
 
+def closed_loop_stepper(dt, n_sub, pf_type, vp_plant, vp_model, pp, cp, env):
+    """closed_loop_advance with everything but (y, v_r) bound: a function (y, v_r) -> (y after the
+    step, its outputs as a list).  The parameters' addresses are found once (the closure holds
+    the arrays), and the state and outputs go to two buffers in turn whose NumPy views exist
+    already: a step costs the C call and no allocation.  The y it returns stays valid until the
+    call after next (what an FMU keeps: its state, and the previous one for a failed step)."""
+    fixed = (pf_type, _checked(vp_plant, P.N_VEHICLE_ARRAY), _checked(vp_model, P.N_VEHICLE_ARRAY),
+             _checked(pp, 1), _checked(cp, P.N_CONTROL), _checked(env, 6))
+    held = (vp_plant, vp_model, pp, cp, env)   # alive while the stepper is
+    bufs = (_ClosedBuf(), _ClosedBuf())
+    addrs = tuple(_addressof(b) for b in bufs)
+    views = tuple((_frombuffer(b, _F8, _N_CLOSED), _frombuffer(b, _F8, N_OUTPUTS, 8 * _N_CLOSED)) for b in bufs)
+    turn = [0]
+    advance, out_at = _advance, 8 * _N_CLOSED
+
+    def step(y, v_r):
+        i = turn[0] = 1 - turn[0]
+        state, out = views[i]
+        mine = views[1 - i][0]
+        source = addrs[1 - i] if y is mine else _addr(y, _N_CLOSED)
+        advance(source, addrs[i], v_r, dt, n_sub, *fixed, addrs[i] + out_at)
+        return state, out.tolist()
+    step.held = held
+    return step
+
+
 def closed_loop_outputs(y, v_r, vp_model, pp, cp, env):
     out = _Out30()
     _outputs(_addr(y, _N_CLOSED), v_r, _ptr(vp_model, P.N_VEHICLE_ARRAY), _ptr(pp, 1), _ptr(cp, P.N_CONTROL),
