@@ -30,6 +30,17 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _shipped_hint(name: str, kind: str) -> str:
+    """``"; did you mean ..."`` with the nearest shipped names of `kind` ("" if none is near)."""
+    from .shipped import catalog
+    from .suggest import did_you_mean
+    try:
+        names = [s.name for s in catalog() if s.kind == kind]
+    except FileNotFoundError:
+        return ""
+    return did_you_mean(Path(name).with_suffix("").as_posix() if name.endswith(".toml") else name, names)
+
+
 def _cmd_run(args) -> int:
     from .check import fmu_error_line
     from .engine.distributed import DistributedOptions
@@ -38,6 +49,10 @@ def _cmd_run(args) -> int:
     from .scenario import ScenarioError
     from .shipped import resolve
     scenario = resolve(args.scenario)   # a file, or a shipped scenario's name (cpf scenarios)
+    if not scenario.exists():
+        print(f"cpf run: {args.scenario}: no such scenario file, nor a shipped scenario of that name"
+              f"{_shipped_hint(args.scenario, 'scenario')} (`cpf scenarios` lists them)", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else Path("out") / scenario.stem
     distributed = None
     if args.distributed:

@@ -45,6 +45,13 @@ def test_bad_scenarios_name_file_and_key(cpf, tmp_path, edit, key, words):
 def test_missing_scenario_file(cpf, tmp_path):
     run = cpf("run", str(tmp_path / "nope.toml"), out=tmp_path / "out")
     assert run.returncode == 2 and "nope.toml" in run.stderr and "no such scenario file" in run.stderr
+    assert "`cpf scenarios` lists them" in run.stderr and "did you mean" not in run.stderr
+
+
+def test_a_near_miss_of_a_shipped_name_gets_the_nearest_names(cpf, tmp_path):
+    run = cpf("run", "paper-fig", out=tmp_path / "out")
+    assert run.returncode == 2 and "paper-fig: no such scenario file" in run.stderr
+    assert "did you mean paper-fig5" in run.stderr and not (tmp_path / "out").exists()
 
 
 def test_bad_set_override(cpf, tmp_path):
