@@ -8,7 +8,10 @@ others (machines of this kind differ several-fold between sessions, so only the 
 - master without network and recording: `Master.run` with the exchange answered by an empty
   dict and rows dropped;
 - recording: the scenario's rows (its columns, real values from the monolithic reference)
-  appended to a ResultsRecorder writing results.csv.
+  appended to a ResultsRecorder writing results.csv;
+- as run: `cosim.run.run_scenario` itself (Zenoh, network.csv, summary), with `Master.step_once`
+  and `InProcessNetwork.exchange` wrapped in timers for this measurement only: the master loop's
+  steps, and within them the exchange with its log (network.csv) and its observers.
 
 The floor of a co-simulation step is FMI calls + recording: what remains with a free master
 and a free network; the monolithic reference writes the same results.csv.
@@ -36,7 +39,8 @@ before_loading_fmus()
 from cosim.engine.master import Master, MasterOptions  # noqa: E402
 from cosim.engine.recorder import ResultsRecorder  # noqa: E402
 from cosim.reference import run_reference  # noqa: E402
-from cosim.run import load_run  # noqa: E402
+from cosim.run import RunOptions, load_run, run_scenario  # noqa: E402
+from network.inprocess import InProcessNetwork  # noqa: E402
 
 
 class _Silent:
@@ -113,8 +117,36 @@ def _measure_once(scenario: Path, build_dir: Path) -> dict:
             recorder.append(row)
         recorder.close()
         figures["recording"] = time.perf_counter() - started
+        figures.update(as_run(scenario, build_dir, Path(tmp)))
     figures["steps"] = len(rows)
     return figures
+
+
+def as_run(scenario: Path, build_dir: Path, tmp: Path) -> dict:
+    """Seconds in the master loop's steps and in the exchange of a whole `cpf run` of `scenario`."""
+    spent = {"loop_as_run": 0.0, "exchange_as_run": 0.0}
+    step_once, exchange, clock = Master.step_once, InProcessNetwork.exchange, time.perf_counter
+
+    def timed_step(self, k):
+        t = clock()
+        step_once(self, k)
+        spent["loop_as_run"] += clock() - t
+
+    def timed_exchange(self, *args, **kwargs):
+        t = clock()
+        got = exchange(self, *args, **kwargs)
+        spent["exchange_as_run"] += clock() - t
+        return got
+
+    Master.step_once, InProcessNetwork.exchange = timed_step, timed_exchange
+    try:
+        outcome = run_scenario(scenario, RunOptions(out_dir=tmp / "as-run", build_dir=build_dir, progress=False,
+                                                    plots=False))
+    finally:
+        Master.step_once, InProcessNetwork.exchange = step_once, exchange
+    if outcome.error is not None:
+        raise outcome.error
+    return spent
 
 
 def report(figures: dict, cosim_wall: float | None = None, say=print) -> None:
@@ -123,14 +155,18 @@ def report(figures: dict, cosim_wall: float | None = None, say=print) -> None:
     floor = us["fmi_calls"] + us["recording"]
     say(f"where a step goes ({n} steps, us per step, this run):")
     if cosim_wall is not None:
-        say(f"  co-simulation as run (its master loop)  {cosim_wall / n * 1e6:7.1f}")
+        say(f"  co-simulation, run_scenario's wall      {cosim_wall / n * 1e6:7.1f}  (set-up and the end included)")
+    loop, exchange = us["loop_as_run"], us["exchange_as_run"]
+    say(f"  co-simulation as run: the master loop   {loop:7.1f}")
+    say(f"    of which the exchange and its log     {exchange:7.1f}  ({exchange / loop:.0%})")
     say(f"  master without network and recording    {us['master_no_network_no_recording']:7.1f}"
         f"  (of which FMI calls {us['fmi_calls']:.1f}: {figures['calls_per_step']} calls)")
     say(f"  recording results.csv alone             {us['recording']:7.1f}")
-    if cosim_wall is not None:
-        rest = cosim_wall / n * 1e6 - us["master_no_network_no_recording"] - us["recording"]
-        say(f"  network (the rest)                      {rest:7.1f}")
+    rest = loop - exchange - us["master_no_network_no_recording"] - us["recording"]
+    say(f"  the rest (as run - the parts above)     {rest:7.1f}  (the same work in a loop that also runs Zenoh "
+        "and the log: caches)")
     say(f"  monolithic reference                    {us['reference']:7.1f}")
+    say(f"  ratio: master loop as run / reference   {loop / us['reference']:7.2f}")
     say(f"  floor: FMI calls + recording = {floor:.1f} us, {floor / us['reference']:.2f}x the reference "
         "(a free master and a free network could not go below it)")
 
