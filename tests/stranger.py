@@ -17,9 +17,9 @@ from network.zenoh_config import session_config
 
 # The wire of network/wire.py, written out here as a stranger would: a tx batch of three nodes
 # that send every opportunity (code 255), an rx batch (watermark, then dst, src, send, deliver,
-# value entries), a node command and reply.
+# value entries), a node command (run through step k) and reply (first step, status, rows).
 TX_BATCH, RX_HEAD, RX_ENTRY = (struct.Struct(f) for f in ("<qBBBddd", "<q", "<HHqqd"))
-CMD, REPLY_HEAD = struct.Struct("<q"), struct.Struct("<qq")
+CMD, REPLY_HEAD = struct.Struct("<q"), struct.Struct("<qqq")
 FORGED_GAMMA = 1.0e6
 # The stations a run may have: the in-process run's one, a distributed run's node, a port's own.
 STATIONS = ("local", "node1", "auv2")
@@ -44,7 +44,7 @@ def forged_samples(run_id: str, k: int, node: str = "node1") -> list[tuple[str, 
         ]
     return forged + [
         (f"{base}/node/{node}/cmd", CMD.pack(k + 5) + fake_tag),
-        (f"{base}/node/{node}/reply", REPLY_HEAD.pack(k, 1) + b"forged failure"),
+        (f"{base}/node/{node}/reply", REPLY_HEAD.pack(k, 1, 0) + b"forged failure"),
         (f"{base}/node/{node}/ready", b"forged set-up failure"),
         (f"{base}/node/{node}/setup", json.dumps({"join": {"public": os.urandom(256).hex(),
                                                            "key": os.urandom(32).hex()}}).encode() + fake_tag),

@@ -12,9 +12,10 @@ Key space of a run (besides the emulator's cpf/<run_id>/net/**):
   cpf/<run_id>/node/<node>/setup    master -> node  JSON: instances, FMUs (base64), plan, and the
                                                     run key sealed for that public value
   cpf/<run_id>/node/<node>/ready    node -> master  empty: FMUs initialised, ports joined
-  cpf/<run_id>/node/<node>/cmd      master -> node  <q step (-1: stop)
-  cpf/<run_id>/node/<node>/reply    node -> master  <qq step, status, then row doubles or
-                                                    (status 1) a UTF-8 error message
+  cpf/<run_id>/node/<node>/cmd      master -> node  <q k: run every step through k (-1: stop)
+  cpf/<run_id>/node/<node>/reply    node -> master  <qqq first step, status, n, then the doubles
+                                                    of n rows (status 0: steps first, first + 1,
+                                                    ...) or a UTF-8 error message (status 1)
   cpf/<run_id>/node/<node>/left     node -> master  JSON: what the node dropped (after stop)
   cpf/<run_id>/sig/<instance>/<state|through>  node -> nodes  <q step, then doubles: outputs of
         an instance that feed instances on other nodes (RemoteGroup)
@@ -29,8 +30,10 @@ The nodes are Zenoh clients of the master's (peer) session, which routes node-to
 for them (peers would not route for each other with gossip off).
 One exchange per node and communication step, not one per variable (and one network sample each way:
 the node's station batches its vehicles' messages, network/station.py).  Commands run up to a
-window ahead of the last step every node answered (see DistributedMaster._run); a node answers
-its steps in order.
+window ahead of the last step every node answered (see DistributedMaster._run), topped up once
+half of it is used, so a command covers many steps; a node answers its steps in order, up to
+REPLY_ROWS rows a reply (and always at the last step commanded, so the master never waits for a
+row a node holds).
 """
 from __future__ import annotations
 
@@ -62,8 +65,9 @@ from cosim.grid import StepGrid
 from .system import RemoteGroup, System, feedthrough_order
 
 CMD = struct.Struct("<q")
-REPLY_HEAD = struct.Struct("<qq")
+REPLY_HEAD = struct.Struct("<qqq")   # first step, status (0 rows, 1 an error), rows
 STOP = -1
+REPLY_ROWS = 8   # rows a node gathers into one reply (a quarter of the default window)
 GONE_GRACE_S = 1.0   # s to wait for a vanished node's last reply (its error) before blaming the token
 
 
@@ -261,8 +265,11 @@ class _Steps:
         self.failure: NodeFailure | None = None
         self.fail_step, self.fail_by = grid.n_steps + 1, 0.0
 
-    def may_issue(self, n_steps: int, window: int) -> bool:
-        return self.failure is None and self.issued <= n_steps and self.issued < self.done + window
+    def may_issue(self, n_steps: int, window: int, top_up: bool = False) -> bool:
+        """Whether step `issued` may be commanded; with `top_up`, whether it is time to: once
+        half the window is used (a command then covers many steps), or the window is small."""
+        ahead = window - window // 2 if top_up and window >= 4 else window
+        return self.failure is None and self.issued <= n_steps and self.issued < self.done + ahead
 
     def issue(self) -> None:
         k = self.issued
@@ -349,7 +356,7 @@ class DistributedMaster:
             self.session.close()
             raise
         # With zero delay a node waits for the emulator within a step: pump often then.
-        self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
+        self._poll = 0.0002 if plan.min_delay_steps == 0 else float(os.environ.get("CPF_POLL", "0.005"))
         self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
         global_columns = [f"{i}.{v}" for i, v in system.record]
         position = {c: j for j, c in enumerate(global_columns)}
@@ -540,10 +547,11 @@ class DistributedMaster:
             if self._stop_requested:
                 raise KeyboardInterrupt(f"interrupted at t = {steps.done * self.grid.step:.6g} s (step {steps.done})")
             self.emulator.pump()   # before commanding: the nodes find the newest watermark
-            while steps.may_issue(self.n_steps, self.window):
+            if steps.may_issue(self.n_steps, self.window, top_up=True):
+                while steps.may_issue(self.n_steps, self.window):
+                    steps.issue()
                 for link in self._links.values():
-                    link.put_cmd(steps.issued)
-                steps.issue()
+                    link.put_cmd(steps.issued - 1)   # every step through it
             event = self._event(self._poll)
             if event is not None and event[0] == "gone" and event[1] in self._links:
                 steps.fail(self._gone(event[1]))   # its error reply may still follow
@@ -562,8 +570,8 @@ class DistributedMaster:
         return self.steps_done
 
     def _reply(self, steps: _Steps, name: str, data: bytes) -> bool:
-        """Take one node's answer; True when it filled part of a row."""
-        step, status = REPLY_HEAD.unpack_from(data)
+        """Take one node's answer (one or more rows, or its error); True when it filled rows."""
+        step, status, n = REPLY_HEAD.unpack_from(data)
         if step < steps.expect[name]:   # signed, so a copy of an answer already counted
             self.intrusions.drop(key(self.run_id, "node", name, "reply"),
                                  f"step {step} again after step {steps.expect[name] - 1} (a replay)")
@@ -572,12 +580,17 @@ class DistributedMaster:
             steps.fail(NodeFailure(f"node '{name}' failed at t = {step * self.grid.step:.6g} s: "
                                    f"{data[REPLY_HEAD.size:].decode('utf-8', 'replace')}"), step)
             return False
-        if step >= steps.fail_step:   # after the failing step: not recorded
-            return False
         if step != steps.expect[name]:
             raise NodeFailure(f"node '{name}' answered step {step}, expected step {steps.expect[name]}")
-        steps.fill(name, step, struct.unpack_from(f"<{len(self._slots[name])}d", data, REPLY_HEAD.size),
-                   self._slots[name])
+        slots = self._slots[name]
+        if n < 1 or len(data) != REPLY_HEAD.size + 8 * n * len(slots) or step + n > steps.issued:
+            raise NodeFailure(f"node '{name}' answered {n} row(s) from step {step} in {len(data)} bytes: expected "
+                              f"rows of {len(slots)} values for steps it was commanded (through {steps.issued - 1})")
+        values = struct.unpack_from(f"<{n * len(slots)}d", data, REPLY_HEAD.size)
+        for i in range(n):
+            if step + i >= steps.fail_step:   # after the failing step: not recorded
+                break
+            steps.fill(name, step + i, values[i * len(slots):(i + 1) * len(slots)], slots)
         return True
 
     def _record(self, k: int, row: list[float], progress) -> None:

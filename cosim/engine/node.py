@@ -26,7 +26,7 @@ from network.schedule import SendSchedule
 from network.trigger import SendGate
 from network.zenoh_config import session_config
 
-from .distributed import CMD, REPLY_HEAD, STOP, fmu_cache_path, key, signal_key, undeclare_all
+from .distributed import CMD, REPLY_HEAD, REPLY_ROWS, STOP, fmu_cache_path, key, signal_key, undeclare_all
 from cosim.grid import StepGrid
 from .master import Master, MasterOptions
 from .system import Connection, InstanceSpec, Publication, RemoteGroup, Subscription, System
@@ -208,7 +208,8 @@ class _Guard:
         return payload
 
     def command(self, sample) -> bytes | None:
-        """A command of the master's, or None (unsigned, or a step already commanded)."""
+        """A command of the master's (run through step k), or None (unsigned, or not beyond the
+        step already commanded)."""
         where = self.base + "/cmd"
         data = None if self._open_cmd is None else self._open_cmd(sample.payload.to_bytes())
         if data is None or len(data) != CMD.size:
@@ -309,30 +310,41 @@ def _set_up(hosted: _Hosted, session: zenoh.Session, spec: dict, options: NodeOp
 
 
 def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, session: zenoh.Session) -> int:
-    """Step when the master says, reply with the recorded row (signed); returns the exit code."""
+    """Step when the master says (every step through the one commanded), reply with the recorded
+    rows (signed; every REPLY_ROWS rows and at the last step commanded); returns the exit code."""
     master, grid = hosted.master, hosted.grid
+    k = 0          # the next step to run
+    rows: list[float] = []   # the values of the rows not yet sent (a node may record none)
+    first = 0      # the step of the first of them
     while True:
         payload = inbox.next(("cmd",), "command")
         if payload is None:
             return 3
-        (k,) = CMD.unpack(payload)
-        if k == STOP:   # say what was dropped here (summary.json counts it)
+        (through,) = CMD.unpack(payload)
+        if through == STOP:   # say what was dropped here (summary.json counts it)
             report = json.dumps(guard.intrusions.to_json()).encode()
             session.put(guard.base + "/left", guard.sign("left", report),
                         congestion_control=zenoh.CongestionControl.BLOCK)
             return 0
-        try:
-            if not 0 <= k <= grid.n_steps:
-                raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
-            master.step_once(k)
-            if master.terminated is not None:   # a distributed run does not end early (yet): a failure
-                raise master.terminated
-        except Exception as exc:  # the FMU's error, with its name, time and log
-            reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 1) + str(exc).encode()))
-            say(f"failed at step {k}: {exc}")
-            return 1
-        row = master.recorder.row
-        reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 0) + struct.pack(f"<{len(row) - 1}d", *row[1:])))
+        while k <= through:
+            try:
+                if not 0 <= k <= grid.n_steps:
+                    raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
+                master.step_once(k)
+                if master.terminated is not None:   # a distributed run does not end early (yet): a failure
+                    raise master.terminated
+            except Exception as exc:  # the FMU's error, with its name, time and log
+                if k > first:   # the rows before it still count
+                    reply.put(guard.sign("reply", REPLY_HEAD.pack(first, 0, k - first)
+                                         + struct.pack(f"<{len(rows)}d", *rows)))
+                reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 1, 0) + str(exc).encode()))
+                say(f"failed at step {k}: {exc}")
+                return 1
+            rows += master.recorder.row[1:]
+            k += 1
+            if k > through or k - first >= REPLY_ROWS:
+                reply.put(guard.sign("reply", REPLY_HEAD.pack(first, 0, k - first) + struct.pack(f"<{len(rows)}d", *rows)))
+                rows, first = [], k
 
 
 def serve(options: NodeOptions) -> int:
