@@ -3,6 +3,9 @@
 Prints the wall time of both (best of --repeat), the ratio (target: distributed < 3x the
 in-process run) and the per-step overhead of distributed stepping, with the master commanding
 --window steps ahead (default 32) and, as a baseline in the same run, waiting for every step.
+Then the same two kinds over --long-stop-time (3600 s): the difference of the two lengths is
+what a step costs once the run is going (target: distributed <= 1.25x in-process), the rest is
+start-up (three Python processes importing, loading and setting up their FMUs on two cores).
 FMUs are built and the numba cache warmed first, so no run pays for compilation.
 
 A second part runs a --fleet (30) vehicle ring (benchmarks/fleet.py, 100 s) in one process and
@@ -45,6 +48,9 @@ def main() -> None:
     p.add_argument("--fleet", type=int, default=30, help="vehicles of the large-fleet part (0: skip it)")
     p.add_argument("--fleet-stop-time", type=float, default=100.0)
     p.add_argument("--fleet-nodes", type=int, default=2)
+    p.add_argument("--long-stop-time", type=float, default=3600.0,
+                   help="a longer run of each kind: the difference of the two is the per-step cost, start-up "
+                        "(node processes, FMUs) left out (0: skip)")
     p.add_argument("--build-dir", type=Path, default=Path(os.environ.get("CPF_BUILD_DIR", ROOT / "build")))
     args = p.parse_args()
     with tempfile.TemporaryDirectory(prefix="cpf_bench_") as tmp:
@@ -76,8 +82,33 @@ def main() -> None:
         print(f"  ratio distributed / in-process          {ratio:7.2f}   target < 3: {'PASS' if ratio < 3 else 'FAIL'}")
         print(f"  same, --window 1 (wait for every step)  {best_strict:7.2f} s  ratio {best_strict / best_local:.2f}")
         print("  (wall times are the runs' own, from FMU set-up to the last step; node start-up included)")
+        if args.long_stop_time > args.stop_time:
+            per_step(args, tmp, best_local, best_dist, steps)
         if args.fleet:
             fleet(args, tmp)
+
+
+def per_step(args, tmp: Path, short_local: float, short_dist: float, short_steps: int) -> None:
+    """What a step costs once running: (long run - short run) / (steps between), each kind's best."""
+    local, dist = [], []
+    for i in range(args.repeat):
+        w, s_local = run(args.build_dir, tmp / f"long-local{i}", args.long_stop_time)
+        local.append(s_local["wall_time"])
+        w, s_dist = run(args.build_dir, tmp / f"long-dist{i}", args.long_stop_time, "--distributed", "--spawn-local",
+                        "3", "--window", str(args.window))
+        dist.append(s_dist["wall_time"])
+    steps = s_local["steps"] - short_steps
+    step_local = (min(local) - short_local) / steps
+    step_dist = (min(dist) - short_dist) / steps
+    print(f"
+per step once running ({args.long_stop_time:g} s run minus the {args.stop_time:g} s one, best of "
+          f"{args.repeat} each: start-up and the end left out)")
+    print(f"  in-process                               {step_local * 1e6:7.0f} us/step")
+    print(f"  distributed (3 nodes)                    {step_dist * 1e6:7.0f} us/step")
+    print(f"  ratio distributed / in-process          {step_dist / step_local:7.2f}   target <= 1.25: "
+          f"{'PASS' if step_dist / step_local <= 1.25 else 'FAIL'}")
+    print(f"  start-up and end: in-process {short_local - step_local * short_steps:.2f} s, distributed "
+          f"{short_dist - step_dist * short_steps:.2f} s (3 node processes start, load and set up their FMUs)")
 
 
 def fleet(args, tmp: Path) -> None:

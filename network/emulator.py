@@ -231,50 +231,61 @@ class Emulator:
             pause(polls)
             polls += 1
 
-    def _batch(self, sample) -> tuple[_Station, int, tuple[_Node, ...], tuple] | None:
-        """(station, step, its nodes in the batch, fields) of a tx batch of the run with a right tag, the next of its
-        station; a forged or replayed one is dropped and counted (None)."""
+    def _batches(self, sample) -> list[tuple[_Station, int, tuple[_Node, ...], tuple]]:
+        """(station, step, its nodes in the batch, fields) of each batch of a tx sample of the run
+        with a right tag, the next ones of its station; a forged or replayed sample is dropped and
+        counted (no batch)."""
         key = str(sample.key_expr)
         st = self._routes.get(key)
         if st is None:
             self.intrusions.drop(key, "no station of the run publishes there")
-            return None
+            return []
         payload = st.open(sample.payload.to_bytes())
         if payload is None or len(payload) < 8:
             self.intrusions.drop(key, "missing or wrong tag")
-            return None
+            return []
         step = int.from_bytes(payload[:8], "little", signed=True)
-        if step <= st.last:  # signed, so a copy of a batch already relayed
+        if step <= st.last:  # signed, so a copy of a sample already relayed
             self.intrusions.drop(key, f"step {step} again after step {st.last} (a replay)")
-            return None
-        expected = st.next_send(st.complete + 1)
-        if step != expected:
-            raise NetworkProtocolError(
-                f"emulator: station {st.name!r} sent step {step} after step {st.last}, expected step {expected} "
-                f"(a batch at each step at which one of its nodes sends, once, in order)")
-        nodes = st.reporting(step)
-        layout = tx_batch(len(nodes), self._channel)
-        if len(payload) != layout.size:
-            raise NetworkProtocolError(
-                f"emulator: station {st.name!r}'s batch of step {step} is {len(payload)} bytes, expected "
-                f"{layout.size}: an entry for each of {[n.name for n in nodes]}"
-                + (" with its position (an acoustic channel needs every node's position every step)"
-                   if self._channel else ""))
-        st.last = step
-        st.complete = step if st.every else st.next_send(step + 1) - 1
-        return st, step, nodes, layout.unpack(payload)
+            return []
+        batches, at, previous = [], 0, None
+        while at < len(payload):
+            step = int.from_bytes(payload[at:at + 8], "little", signed=True)
+            expected = st.next_send(st.complete + 1)
+            if step != expected:
+                if previous is not None:   # what follows a batch is no batch: that batch's size is wrong
+                    self._wrong_size(st, *previous, len(payload) - previous[2])
+                raise NetworkProtocolError(
+                    f"emulator: station {st.name!r} sent step {step} after step {st.last}, expected step {expected} "
+                    f"(a batch at each step at which one of its nodes sends, once, in order)")
+            nodes = st.reporting(step)
+            layout = tx_batch(len(nodes), self._channel)
+            if len(payload) - at < layout.size:
+                self._wrong_size(st, step, nodes, at, len(payload) - at)
+            batches.append((st, step, nodes, layout.unpack_from(payload, at)))
+            previous = (step, nodes, at)
+            at += layout.size
+            st.last = step
+            st.complete = step if st.every else st.next_send(step + 1) - 1
+        return batches
+
+    def _wrong_size(self, st: _Station, step: int, nodes: tuple[_Node, ...], at: int, size: int) -> None:
+        raise NetworkProtocolError(
+            f"emulator: station {st.name!r}'s batch of step {step} is {size} bytes, expected "
+            f"{tx_batch(len(nodes), self._channel).size}: an entry for each of {[n.name for n in nodes]}"
+            + (" with its position (an acoustic channel needs every node's position every step)"
+               if self._channel else ""))
 
     def _drain(self) -> None:
         recv = self._tx_sub.try_recv
         got = False
         while (sample := recv()) is not None:
-            if (batch := self._batch(sample)) is None:
-                continue
-            got = True
-            if self._engine is not None:
-                self._report(*batch)
-            else:
-                self._relay(*batch)
+            for batch in self._batches(sample):
+                got = True
+                if self._engine is not None:
+                    self._report(*batch)
+                else:
+                    self._relay(*batch)
         if got:
             done = min(st.complete for st in self._stations.values())
             if self._engine is not None:

@@ -120,6 +120,7 @@ class Station:
         self._ungated_codes = (UNGATED,) * len(self._order) if not self._gated else None
         self._port_at = {self.nodes.index(n): p for n, p in self.ports.items()}
         self._watermark = -(2**63)
+        self._held: list[bytes] = []   # batches sent with hold=True, not yet put (see flush)
         self._sign_tx = key.signer(key_tx(run_id, name))
         self._open_rx = key.opener(key_rx(run_id, name))
         self._rx_key = key_rx(run_id, name)
@@ -191,9 +192,11 @@ class Station:
 
     def send(self, step: int, values: Mapping[str, float],
              positions: Mapping[str, tuple[float, float, float]] | None = None,
-             requests: Mapping[str, int] | None = None) -> None:
+             requests: Mapping[str, int] | None = None, *, hold: bool = False) -> None:
         """Publish the batch of ``step`` (call for every step, in order): every hosted port's value
-        (and position, for an acoustic channel); ``requests``: every gated port's transmit code."""
+        (and position, for an acoustic channel); ``requests``: every gated port's transmit code.
+        ``hold``: keep it for one sample with the next ones (:meth:`flush`; :meth:`receive` flushes
+        before it waits), for a process elsewhere that runs ahead of the emulator's needs."""
         codes = self._ungated_codes
         if codes is None:
             codes = self._offer(step, requests or {}, positions is not None)
@@ -209,10 +212,22 @@ class Station:
         if positions is not None:
             for p in ports:
                 fields.extend(positions[p.name])
-        self._tx_put(self._sign_tx(tx_batch(len(ports), positions is not None).pack(*fields)))
+        batch = tx_batch(len(ports), positions is not None).pack(*fields)
+        if hold or self._held:
+            self._held.append(batch)
+            if not hold:
+                self.flush()
+        else:
+            self._tx_put(self._sign_tx(batch))
         for p, code in zip(ports, codes):
             if code:
                 p.published += 1
+
+    def flush(self) -> None:
+        """Put the held batches, in order, as one sample."""
+        if self._held:
+            self._tx_put(self._sign_tx(b"".join(self._held)))
+            self._held = []
 
     def _offer(self, step: int, requests: Mapping[str, int], positions: bool) -> tuple[int, ...]:
         """Each port's code at ``step``: a gate is offered its law's request every step."""
@@ -252,6 +267,8 @@ class Station:
         :meth:`Port.fresh`), once the emulator's watermark reaches ``step``; raises
         :class:`NetworkTimeout` after ``timeout`` s."""
         self._poll_rx()   # always: an undrained channel would eventually stall the emulator
+        if self._watermark < step:
+            self.flush()   # the watermark may wait for a batch held here
         if self._watermark < step and not poll_until(self._poll_rx, lambda: self._watermark >= step, timeout):
             raise NetworkTimeout(
                 f"station {self.name!r} (ports {', '.join(self._names)}): no watermark >= step {step} from the "

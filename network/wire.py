@@ -11,7 +11,8 @@ network/auth.py (a stranger's samples fail it):
 =====================================  ==================================================================
 key                                    payload
 =====================================  ==================================================================
-``cpf/<run_id>/net/tx/<station>``      the batch of step k: ``<q`` k, then for the m nodes of the
+``cpf/<run_id>/net/tx/<station>``      one or more successive batches (a station elsewhere
+                                       may gather a few), each: ``<q`` k, then for the m nodes of the
                                        station that report at k (in the station's order; both ends
                                        know them from the send schedules: every node every step with
                                        an acoustic channel) ``m x B`` codes, ``m x d`` values and,

@@ -356,7 +356,7 @@ class DistributedMaster:
             self.session.close()
             raise
         # With zero delay a node waits for the emulator within a step: pump often then.
-        self._poll = 0.0002 if plan.min_delay_steps == 0 else float(os.environ.get("CPF_POLL", "0.005"))
+        self._poll = 0.0002 if plan.min_delay_steps == 0 else 0.005
         self._columns = {n: [f"{i}.{v}" for i, v in part.record] for n, part in self._parts.items()}
         global_columns = [f"{i}.{v}" for i, v in system.record]
         position = {c: j for j, c in enumerate(global_columns)}

@@ -33,15 +33,17 @@ from .system import Connection, InstanceSpec, Publication, RemoteGroup, Subscrip
 
 
 class _Ports:
-    """The node's side of the network: its station sends this node's values in one batch and
-    receives what is due (`sent`: whose message left at the last exchange)."""
+    """The node's side of the network: its station batches this node's values of a step and
+    receives what is due (`sent`: whose message left at the last exchange).  A step's batch is
+    held until the node replies (see _command_loop) or must wait for the watermark: the master
+    commands no step whose deliveries could depend on it, so a few steps go in one sample."""
 
     def __init__(self, station: Station, timeout: float):
         self.station, self.timeout = station, timeout
         self.sent = station.sent
 
     def exchange(self, step, values, positions=None, requests=None):
-        self.station.send(step, values, positions, requests)
+        self.station.send(step, values, positions, requests, hold=True)
         return self.station.receive(step, self.timeout)
 
 
@@ -313,6 +315,9 @@ def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, ses
     """Step when the master says (every step through the one commanded), reply with the recorded
     rows (signed; every REPLY_ROWS rows and at the last step commanded); returns the exit code."""
     master, grid = hosted.master, hosted.grid
+    # A reply follows the batches of its steps on the same session, so the master's emulator has
+    # every batch of the steps it records.
+    flush = hosted.station.flush if hosted.station is not None else (lambda: None)
     k = 0          # the next step to run
     rows: list[float] = []   # the values of the rows not yet sent (a node may record none)
     first = 0      # the step of the first of them
@@ -334,6 +339,7 @@ def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, ses
                 if master.terminated is not None:   # a distributed run does not end early (yet): a failure
                     raise master.terminated
             except Exception as exc:  # the FMU's error, with its name, time and log
+                flush()
                 if k > first:   # the rows before it still count
                     reply.put(guard.sign("reply", REPLY_HEAD.pack(first, 0, k - first)
                                          + struct.pack(f"<{len(rows)}d", *rows)))
@@ -343,6 +349,7 @@ def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, ses
             rows += master.recorder.row[1:]
             k += 1
             if k > through or k - first >= REPLY_ROWS:
+                flush()
                 reply.put(guard.sign("reply", REPLY_HEAD.pack(first, 0, k - first) + struct.pack(f"<{len(rows)}d", *rows)))
                 rows, first = [], k
 
