@@ -5,14 +5,14 @@ Not a test: it prints figures (and writes them as JSON with --json PATH).
 1. Emulator cost. --nodes (100) nodes on a seeded random connected graph (a ring plus random
    chords up to an average degree of --degree (4), at most --max-neighbours (16) per node),
    Bernoulli loss p = --loss (0.2), a constant delay of --delay (1 s), h = 0.1 s, every node
-   sending every step. network.emulator.InProcessNetwork (--sessions shared: the ports on the
+   sending every step. network.inprocess.InProcessNetwork (--sessions shared: one station on the
    emulator's session, the default of cpf run; per-port: a session each, all in this process)
    logs every message into a NetworkLog (network.csv in a temp dir). After --warmup-steps,
    --steps calls of exchange(step, values) are timed: us per step and per message (one message =
    one directed link decided for one send step), wall and CPU of all threads (Zenoh's I/O
    threads run beside the caller). Then, without Zenoh: the pure decision (plan.decide per
    message, and the decider closures the emulator calls), the NetworkLog write per record, and
-   a second pass split into exchange's three phases (ports send / emulator pump / ports
+   a second pass split into exchange's three phases (stations send / emulator pump / stations
    receive), so the Zenoh share is visible.
 
 2. The network's share of a --vehicles (30) vehicle co-simulation: a scenario generated in a
@@ -204,12 +204,14 @@ def emulator_cost(args, tmp: Path) -> dict:
         for _ in range(args.steps):
             v = vals[k]
             a = time.perf_counter()
-            for name, port in net.ports.items():
-                port.send(k, v[name])
+            for station in net.stations.values():   # one batch per station (network/station.py)
+                station.send(k, v)
             b = time.perf_counter()
             net.emulator.pump(until_step=k, timeout=net.timeout)
             c = time.perf_counter()
-            out = {name: port.receive(k, net.timeout) for name, port in net.ports.items()}
+            out = {}
+            for station in net.stations.values():
+                out.update(station.receive(k, net.timeout))
             d = time.perf_counter()
             got += sum(len(x) for x in out.values())
             t_send += b - a
