@@ -100,8 +100,7 @@ def per_step(args, tmp: Path, short_local: float, short_dist: float, short_steps
     steps = s_local["steps"] - short_steps
     step_local = (min(local) - short_local) / steps
     step_dist = (min(dist) - short_dist) / steps
-    print(f"
-per step once running ({args.long_stop_time:g} s run minus the {args.stop_time:g} s one, best of "
+    print(f"\nper step once running ({args.long_stop_time:g} s run minus the {args.stop_time:g} s one, best of "
           f"{args.repeat} each: start-up and the end left out)")
     print(f"  in-process                               {step_local * 1e6:7.0f} us/step")
     print(f"  distributed (3 nodes)                    {step_dist * 1e6:7.0f} us/step")
