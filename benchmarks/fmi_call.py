@@ -315,13 +315,21 @@ def _kernel_case(slave, h: float):
     try:
         advance = slave._steppers.get(h) or slave._stepper(h)
         cell = _closure(advance)
+        p = c_void_p
+        if "fixed" in cell:   # ckernels.closed_loop_stepper: the parameters' addresses bound once
+            ck = sys.modules[advance.__module__]
+            pf_type, *addresses = cell["fixed"]
+            buf = ck._ClosedBuf()
+            args = (p(ck._addr(slave._y, ck._N_CLOSED)), buf, c_double(float(slave.v_r)), c_double(cell["dt"]),
+                    c_int(cell["n_sub"]), c_int(pf_type), *(p(a) for a in addresses),
+                    p(ctypes.addressof(buf) + 8 * ck._N_CLOSED))
+            return ck._lib["cpf_closed_loop_advance"], args   # a new function object: no argtypes
         ck = sys.modules[cell["closed_loop_advance"].__module__]
         if not ck.__name__.endswith(".ckernels"):
             return None
         pf_type, vp_plant, vp_model, pp, cp, env = cell["args"]
         buf = ck._ClosedBuf()
         fn = ck._lib["cpf_closed_loop_advance"]   # a new function object: no argtypes
-        p = c_void_p
         args = (p(ck._addr(slave._y, ck._N_CLOSED)), buf, c_double(float(slave.v_r)), c_double(cell["dt"]),
                 c_int(cell["n"]), c_int(pf_type), p(ck._ptr(vp_plant, ck.P.N_VEHICLE_ARRAY)),
                 p(ck._ptr(vp_model, ck.P.N_VEHICLE_ARRAY)), p(ck._ptr(pp, 1)), p(ck._ptr(cp, ck.P.N_CONTROL)),
