@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import struct
+import threading
 import time
 from collections import Counter
 
@@ -236,3 +237,80 @@ def test_a_batch_of_the_wrong_size_from_a_genuine_station_is_a_protocol_error(
                 f"station {station!r}'s batch of step {step} is {len(body)} bytes, expected {expected}: "
                 f"an entry for each of {nodes}")):
             rig.emulator.pump(until_step=step, timeout=2.0)
+
+
+def _held_run(plan, hold_every: int | None, steps: int):
+    """Records, deliveries and tx samples of `steps` steps of a 3-node one-station run on one
+    session; with `hold_every` the station holds its batches and flushes every `hold_every` steps
+    (as a `cpf node` does between replies). The emulator is pumped by a thread of its own, as by
+    the master's loop elsewhere."""
+    records: list[MessageRecord] = []
+    with one_session(plan, {"local": list(NODES)}, records.append) as rig:
+        sub = rig.session.declare_subscriber(f"cpf/{rig.run_id}/net/tx/**", zenoh.handlers.FifoChannel(1 << 16))
+        station = rig.stations["local"]
+        delivered = []
+        stop = threading.Event()
+
+        def pump() -> None:
+            while not stop.is_set():
+                rig.emulator.pump()
+                time.sleep(0.0005)
+        pumper = threading.Thread(target=pump, daemon=True)
+        pumper.start()
+        try:
+            for k in range(steps):
+                station.send(k, {n: float(k) + 0.25 * i for i, n in enumerate(NODES)}, hold=hold_every is not None)
+                if hold_every is not None and (k + 1) % hold_every == 0:
+                    station.flush()
+                delivered.append(station.receive(k, timeout=5.0))   # flushes first when it must wait
+            station.flush()
+        finally:
+            stop.set()
+            pumper.join(timeout=10)
+        rig.emulator.pump(until_step=steps - 1 + plan.min_delay_steps, timeout=5.0)
+        tx = drain(sub)
+        sub.undeclare()
+        return records, delivered, tx
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.5, 2.0])
+def test_held_batches_travel_in_one_sample_and_change_nothing(delay: float) -> None:
+    """A station that holds its batches (a `cpf node` between two replies) puts several steps in
+    one tx sample; the emulator reads them one after the other: the same records and deliveries as
+    a batch a sample, every step once and in order. A receive that must wait for the watermark
+    flushes what is held first (else the run would wait for itself): with zero delay every step
+    waits, so every step's batch leaves alone; with a delay longer than what is held nobody waits
+    and the samples are the flushes."""
+    plan = plan_from_config({"topology": [["auv1", "auv2"], ["auv2", "auv3"]], "delay": delay}, NODES, H)
+    steps, batch = 40, tx_size(3) - TAG_BYTES
+    plain, held = _held_run(plan, None, steps), _held_run(plan, 8, steps)
+    assert held[0] == plain[0] and held[1] == plain[1]
+    assert [len(p) for _, p in plain[2]] == [tx_size(3)] * steps
+    sizes = [(len(p) - TAG_BYTES) // batch for _, p in held[2]]
+    assert all((len(p) - TAG_BYTES) % batch == 0 for _, p in held[2]) and sum(sizes) == steps
+    steps_sent = [struct.unpack_from("<q", p, i * batch)[0] for _, p in held[2] for i in range((len(p) - TAG_BYTES) // batch)]
+    assert steps_sent == list(range(steps))
+    if delay == 0.0:
+        assert sizes == [1] * steps
+    elif delay * 10 > 8 + 1:   # h = 0.1 s: more steps of delay than are held
+        assert len(sizes) < steps and max(sizes) <= 8
+
+
+def test_a_replayed_sample_of_held_batches_is_dropped_and_counted() -> None:
+    plan = plan_from_config({"topology": [["auv1", "auv2"], ["auv2", "auv3"]], "delay": 0.5}, NODES, H)
+    records: list[MessageRecord] = []
+    with one_session(plan, {"local": list(NODES)}, records.append) as rig:
+        sub = rig.session.declare_subscriber(f"cpf/{rig.run_id}/net/tx/**", zenoh.handlers.FifoChannel(1024))
+        station = rig.stations["local"]
+        for k in range(6):
+            station.send(k, {n: 1.0 for n in NODES}, hold=True)
+        station.flush()
+        rig.emulator.pump(until_step=5, timeout=5.0)
+        (key, sample), = drain(sub)
+        n_records = len(records)
+        rig.session.put(key, sample)   # a copy of the genuine six-step sample
+        station.send(6, {n: 2.0 for n in NODES})
+        rig.emulator.pump(until_step=6, timeout=5.0)
+        assert rig.emulator.intrusions.keys == {key: 1}
+        assert [r.value for r in records[n_records:]] == [2.0] * 4   # step 6 only, once
+        sub.undeclare()
