@@ -389,3 +389,49 @@ def test_nodes_on_one_host_fill_the_fmu_caches_at_once(fmu_paths, tmp_path):
     assert {out.split()[0] for out, _ in outputs} == {"True"}
     assert len({out.split()[1] for out, _ in outputs}) == 1
     assert not list(tmp_path.rglob("*.tmp*")), "temporary copies left behind"
+
+
+def test_a_node_step_costs_a_fraction_of_a_sample_each_way(build_dir, tmp_path):
+    """A watcher on the master's endpoint counts what crosses: per node, commands ranges (one per
+    half window, not one per step), replies of up to REPLY_ROWS rows, and its station's tx samples
+    held between replies (not one per step); the run's numbers stay those of one process."""
+    import zenoh
+
+    from cosim.engine.distributed import REPLY_ROWS
+    from network.zenoh_config import session_config
+    from tests.stranger import wait_for_run
+    steps = 2000
+    out = tmp_path / "dist"
+    run = _popen(_cli(build_dir, "run", SCENARIO, "--set", f"run.stop_time={steps / 10}", "--distributed",
+                      "--spawn-local", "3", "--no-plots", "--no-progress", "--out", str(out)))
+    try:
+        meta = wait_for_run(out)
+        seen: dict[str, int] = {}
+        with zenoh.open(session_config("client", connect=[meta["zenoh_endpoint"]])) as session:
+            base = f"cpf/{meta['run_id']}"
+
+            def count(sample) -> None:
+                key = str(sample.key_expr).removeprefix(base + "/")
+                seen[key] = seen.get(key, 0) + 1
+            subs = [session.declare_subscriber(f"{base}/node/*/cmd", count),
+                    session.declare_subscriber(f"{base}/node/*/reply", count),
+                    session.declare_subscriber(f"{base}/net/tx/*", count)]
+            _, stderr = run.communicate(timeout=300)
+            for sub in subs:
+                sub.undeclare()
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 0, stderr
+    local = tmp_path / "local"
+    assert subprocess.run(_cli(build_dir, "run", SCENARIO, "--set", f"run.stop_time={steps / 10}", "--no-plots",
+                               "--no-progress", "--out", str(local)), cwd=ROOT, capture_output=True).returncode == 0
+    assert (out / "results.csv").read_bytes() == (local / "results.csv").read_bytes()
+    # Seen in a run of 2001 steps: 85 commands, 251 replies and 251 tx samples per node (before
+    # this batching: 2001 of each).
+    for node in ("node1", "node2", "node3"):
+        # The watcher joins while the nodes start: it may miss the first samples, never see more.
+        assert 0 < seen.get(f"node/{node}/cmd", 0) <= steps / 8
+        assert steps / REPLY_ROWS / 2 < seen.get(f"node/{node}/reply", 0) <= steps / REPLY_ROWS + steps / 16 + 2
+        assert 0 < seen.get(f"net/tx/{node}", 0) <= steps / REPLY_ROWS + steps / 16 + 2
