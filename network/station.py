@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import heapq
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import zenoh
@@ -121,6 +121,9 @@ class Station:
         self._port_at = {self.nodes.index(n): p for n, p in self.ports.items()}
         self._watermark = -(2**63)
         self._held: list[bytes] = []   # batches sent with hold=True, not yet put (see flush)
+        # Called before receive waits for the watermark (after putting the held batches): what
+        # the process holds for others goes out before it waits for them.
+        self.before_wait: Callable[[], None] | None = None
         self._sign_tx = key.signer(key_tx(run_id, name))
         self._open_rx = key.opener(key_rx(run_id, name))
         self._rx_key = key_rx(run_id, name)
@@ -269,6 +272,8 @@ class Station:
         self._poll_rx()   # always: an undrained channel would eventually stall the emulator
         if self._watermark < step:
             self.flush()   # the watermark may wait for a batch held here
+            if self.before_wait is not None:
+                self.before_wait()
         if self._watermark < step and not poll_until(self._poll_rx, lambda: self._watermark >= step, timeout):
             raise NetworkTimeout(
                 f"station {self.name!r} (ports {', '.join(self._names)}): no watermark >= step {step} from the "

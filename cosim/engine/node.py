@@ -16,7 +16,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import zenoh
 
@@ -83,6 +83,7 @@ class _Signals:
     def __init__(self, session: zenoh.Session, run_id: str, system: System, timeout: float,
                  run_key: RunKey, intrusions: Intrusions):
         self.timeout = timeout
+        self.before_wait: Callable[[], None] | None = None   # see _Replies
         self._got: dict[tuple[RemoteGroup, int], tuple[float, ...]] = {}
         self._fetched: dict[RemoteGroup, int] = {g: -1 for g in system.imports}
         self._arrived = threading.Condition()
@@ -116,6 +117,8 @@ class _Signals:
         self._pubs[group].put(self._signers[group](CMD.pack(step) + struct.pack(f"<{len(values)}d", *values)))
 
     def fetch(self, step: int, group: RemoteGroup):
+        if (group, step) not in self._got and self.before_wait is not None:
+            self.before_wait()   # what this node holds goes out before it waits (see _Replies)
         with self._arrived:
             if not self._arrived.wait_for(lambda: (group, step) in self._got or self._abort, self.timeout):
                 raise TimeoutError(f"no {group.instance} outputs ({', '.join(group.variables)}) of step {step} "
@@ -311,16 +314,44 @@ def _set_up(hosted: _Hosted, session: zenoh.Session, spec: dict, options: NodeOp
     hosted.master.setup()
 
 
+class _Replies:
+    """The rows a node has computed and not yet sent: sent every REPLY_ROWS rows, at the last step
+    commanded, and before the node waits for anything (another node's outputs, the watermark),
+    so a row it holds never keeps the master waiting, nor is lost when another node fails.  The
+    station's held batches go first: a reply follows the batches of its steps on the same
+    session, so the master's emulator has every batch of the steps it records."""
+
+    def __init__(self, reply, guard: _Guard, station: Station | None):
+        self._reply, self._guard, self._station = reply, guard, station
+        self._values: list[float] = []   # the rows' values (a node may record no column)
+        self.first = self.next = 0       # the steps [first, next) held
+
+    def add(self, row: Sequence[float]) -> None:
+        self._values += row
+        self.next += 1
+
+    def flush(self) -> None:
+        if self._station is not None:
+            self._station.flush()
+        if self.next > self.first:
+            self._reply.put(self._guard.sign("reply", REPLY_HEAD.pack(self.first, 0, self.next - self.first)
+                                             + struct.pack(f"<{len(self._values)}d", *self._values)))
+            self._values, self.first = [], self.next
+
+    def error(self, step: int, message: str) -> None:
+        self.flush()   # the rows before it still count
+        self._reply.put(self._guard.sign("reply", REPLY_HEAD.pack(step, 1, 0) + message.encode()))
+
+
 def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, session: zenoh.Session) -> int:
     """Step when the master says (every step through the one commanded), reply with the recorded
-    rows (signed; every REPLY_ROWS rows and at the last step commanded); returns the exit code."""
+    rows (signed, see _Replies); returns the exit code."""
     master, grid = hosted.master, hosted.grid
-    # A reply follows the batches of its steps on the same session, so the master's emulator has
-    # every batch of the steps it records.
-    flush = hosted.station.flush if hosted.station is not None else (lambda: None)
-    k = 0          # the next step to run
-    rows: list[float] = []   # the values of the rows not yet sent (a node may record none)
-    first = 0      # the step of the first of them
+    replies = _Replies(reply, guard, hosted.station)
+    if hosted.station is not None:
+        hosted.station.before_wait = replies.flush
+    if hosted.signals is not None:
+        hosted.signals.before_wait = replies.flush
     while True:
         payload = inbox.next(("cmd",), "command")
         if payload is None:
@@ -331,7 +362,8 @@ def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, ses
             session.put(guard.base + "/left", guard.sign("left", report),
                         congestion_control=zenoh.CongestionControl.BLOCK)
             return 0
-        while k <= through:
+        while replies.next <= through:
+            k = replies.next
             try:
                 if not 0 <= k <= grid.n_steps:
                     raise ValueError(f"step {k} is outside the run's grid 0..{grid.n_steps}")
@@ -339,19 +371,12 @@ def _command_loop(inbox: _Inbox, hosted: _Hosted, reply, say, guard: _Guard, ses
                 if master.terminated is not None:   # a distributed run does not end early (yet): a failure
                     raise master.terminated
             except Exception as exc:  # the FMU's error, with its name, time and log
-                flush()
-                if k > first:   # the rows before it still count
-                    reply.put(guard.sign("reply", REPLY_HEAD.pack(first, 0, k - first)
-                                         + struct.pack(f"<{len(rows)}d", *rows)))
-                reply.put(guard.sign("reply", REPLY_HEAD.pack(k, 1, 0) + str(exc).encode()))
+                replies.error(k, str(exc))
                 say(f"failed at step {k}: {exc}")
                 return 1
-            rows += master.recorder.row[1:]
-            k += 1
-            if k > through or k - first >= REPLY_ROWS:
-                flush()
-                reply.put(guard.sign("reply", REPLY_HEAD.pack(first, 0, k - first) + struct.pack(f"<{len(rows)}d", *rows)))
-                rows, first = [], k
+            replies.add(master.recorder.row[1:])
+            if replies.next > through or replies.next - replies.first >= REPLY_ROWS:
+                replies.flush()
 
 
 def serve(options: NodeOptions) -> int:
