@@ -72,7 +72,8 @@ from cosim.exit import before_loading_fmus, hard_exit  # noqa: E402
 
 before_loading_fmus()
 
-from cosim.engine.master import Master, MasterOptions  # noqa: E402
+from benchmarks.step_floor import silent_master  # noqa: E402
+from cosim.engine.master import Master  # noqa: E402
 from cosim.run import load_run  # noqa: E402
 
 # The floor functions and pythonfmu 0.7.0's call path (PySlaveInstance.cpp) as C, levels:
@@ -206,14 +207,6 @@ LEVELS = ("as in pythonfmu 0.7.0 (PySlaveInstance.cpp)", "+ bound method cached,
           "+ log strings only when the queue has messages", "+ value-reference tuple reused")
 OPS = {"get": "get_real", "set": "set_real", "step": "do_step"}   # FMI call -> the slave's method
 MODELS = ("CpfAuv", "CpfCoordination")
-
-
-class _Silent:
-    def exchange(self, step, values, positions=None):
-        return {}
-
-    def append(self, row) -> None:
-        pass
 
 
 def _compile(tmp: Path) -> ctypes.CDLL | None:
@@ -486,14 +479,6 @@ def report(us: dict, names: dict, loop_us: float, per_step: dict, calls: int, re
         say(f"  {label[:46]:<46}{value - (adjust if str(layer).startswith('pf') else 0.0):9.1f}")
 
 
-def _master(system, scn, build_dir: Path, models) -> Master:
-    master = Master(system, MasterOptions(step=scn.step, stop_time=scn.stop_time,
-                                          extract_dir=build_dir / "extracted", progress=False),
-                    _Silent(), _Silent(), models)
-    master.setup()
-    return master
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper-fig5.toml")
@@ -508,7 +493,7 @@ def main() -> None:
     models = {fmus[name]: model for name, model in models_by_name.items()}
     with tempfile.TemporaryDirectory(prefix="cpf-fmicall-") as tmp:
         floor = _compile(Path(tmp))
-        master = _master(system, scn, build_dir, models)
+        master = silent_master(system, scn, build_dir, models)
         try:
             us, names, loop_us, per_step = measure(master, floor, args.calls, args.repeat, args.steps)
             report(us, names, loop_us, per_step, args.calls, args.repeat, args.steps)

@@ -53,7 +53,8 @@ class _Silent:
         pass
 
 
-def _master(system, scn, build_dir: Path, models) -> Master:
+def silent_master(system, scn, build_dir: Path, models) -> Master:
+    """The scenario's Master, set up, with a network that delivers nothing and rows dropped."""
     master = Master(system, MasterOptions(step=scn.step, stop_time=scn.stop_time,
                                           extract_dir=build_dir / "extracted", progress=False),
                     _Silent(), _Silent(), models)
@@ -96,14 +97,14 @@ def _measure_once(scenario: Path, build_dir: Path) -> dict:
         run_reference(scn, Path(tmp) / "reference.csv")
         figures["reference"] = time.perf_counter() - started
         rows = np.loadtxt(Path(tmp) / "reference.csv", delimiter=",", skiprows=1, ndmin=2).tolist()
-        master = _master(system, scn, build_dir, models)
+        master = silent_master(system, scn, build_dir, models)
         try:
             figures["fmi_calls"] = fmi_calls(master)
             figures["calls_per_step"] = (len(master._reads) + len(master._ft_reads) + len(master._inputs)
                                          + len(master._do_steps))
         finally:
             master.close()
-        master = _master(system, scn, build_dir, models)
+        master = silent_master(system, scn, build_dir, models)
         try:
             started = time.perf_counter()
             master.run()

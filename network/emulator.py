@@ -56,6 +56,7 @@ from __future__ import annotations
 import bisect
 import json
 import operator
+import struct
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 
@@ -244,13 +245,12 @@ class Emulator:
         if payload is None or len(payload) < 8:
             self.intrusions.drop(key, "missing or wrong tag")
             return []
-        step = int.from_bytes(payload[:8], "little", signed=True)
-        if step <= st.last:  # signed, so a copy of a sample already relayed
-            self.intrusions.drop(key, f"step {step} again after step {st.last} (a replay)")
-            return []
         batches, at, previous = [], 0, None
         while at < len(payload):
-            step = int.from_bytes(payload[at:at + 8], "little", signed=True)
+            (step,) = _STEP.unpack_from(payload, at)
+            if not at and step <= st.last:  # signed, so a copy of a sample already relayed
+                self.intrusions.drop(key, f"step {step} again after step {st.last} (a replay)")
+                return []
             expected = st.next_send(st.complete + 1)
             if step != expected:
                 if previous is not None:   # what follows a batch is no batch: that batch's size is wrong
@@ -308,23 +308,23 @@ class Emulator:
         held, pack, record = self._held, RX_ENTRY.pack, MessageRecord
         m = len(nodes)
         for j, node in enumerate(nodes):
-            code, value = fields[1 + j], fields[1 + m + j]
+            code, value, src, index = fields[1 + j], fields[1 + m + j], node.name, node.index
             if code == UNGATED:
                 for pending, dst_i, decide, dst in node.outs:
                     deliver = decide(step)
                     if deliver is None:
-                        held.append((step, node.index, record(step, node.name, dst, value, False, None)))
+                        held.append((step, index, record(step, src, dst, value, False, None)))
                     else:
-                        pending.append(pack(dst_i, node.index, step, deliver, value))
-                        held.append((step, node.index, record(step, node.name, dst, value, True, deliver)))
+                        pending.append(pack(dst_i, index, step, deliver, value))
+                        held.append((step, index, record(step, src, dst, value, True, deliver)))
             elif code:   # a triggered message: its records carry the reason; 0 is a silent opportunity
                 reason = reason_name(code)
                 for pending, dst_i, decide, dst in node.outs:
                     deliver = decide(step)
                     if deliver is not None:
-                        pending.append(pack(dst_i, node.index, step, deliver, value))
-                    held.append((step, node.index, record(step, node.name, dst, value, deliver is not None, deliver,
-                                                          "", _NAN, _NAN, _NAN, _NAN, reason)))
+                        pending.append(pack(dst_i, index, step, deliver, value))
+                    held.append((step, index, record(step, src, dst, value, deliver is not None, deliver,
+                                                     "", _NAN, _NAN, _NAN, _NAN, reason)))
 
     def _report(self, st: _Station, step: int, nodes: tuple[_Node, ...], fields: tuple) -> None:
         """An acoustic channel's batch: every node's value and position to the channel engine."""
@@ -417,5 +417,6 @@ def _check_stations(plan: NetworkPlan, stations: Mapping[str, Sequence[str]]) ->
     return hosted
 
 
+_STEP = struct.Struct("<q")   # the step at the head of each tx batch
 _record_order = operator.itemgetter(0, 1)  # (send step, sender index) of a held record
 _send_step_of = operator.itemgetter(0)

@@ -62,13 +62,14 @@ from network.schedule import NetworkPlan
 from network.zenoh_config import free_tcp_port, loopback_endpoint, session_config
 
 from cosim.grid import StepGrid
+
+from .steps import GONE_GRACE_S, Steps
 from .system import RemoteGroup, System, feedthrough_order
 
 CMD = struct.Struct("<q")
 REPLY_HEAD = struct.Struct("<qqq")   # first step, status (0 rows, 1 an error), rows
 STOP = -1
 REPLY_ROWS = 8   # rows a node gathers into one reply (a quarter of the default window)
-GONE_GRACE_S = 1.0   # s to wait for a vanished node's last reply (its error) before blaming the token
 
 
 class NodeFailure(RuntimeError):
@@ -247,65 +248,6 @@ class _NodeLink:
 
     def close(self) -> None:
         undeclare_all((self.cmd, self.setup, *self.subs))
-
-
-class _Steps:
-    """The distributed master's book of steps: commanded, answered by which node, complete.
-
-    A failing node replies with its error and exits. The run then ends, but first keeps the rows
-    of every step before the failing one (the other nodes' replies may still be on their way);
-    a vanished node's last reply may arrive after the drop of its token, and then wins."""
-
-    def __init__(self, grid: StepGrid, width: int, nodes: Sequence[str]):
-        self.grid, self.width, self.nodes = grid, width, tuple(nodes)
-        self.rows: dict[int, list[float]] = {}
-        self.pending: dict[int, set[str]] = {}
-        self.expect = {name: 0 for name in nodes}   # each node answers its steps in order
-        self.issued = self.done = 0                 # next step to command / to record
-        self.failure: NodeFailure | None = None
-        self.fail_step, self.fail_by = grid.n_steps + 1, 0.0
-
-    def may_issue(self, n_steps: int, window: int, top_up: bool = False) -> bool:
-        """Whether step `issued` may be commanded; with `top_up`, whether it is time to: once
-        half the window is used (a command then covers many steps), or the window is small."""
-        ahead = window - window // 2 if top_up and window >= 4 else window
-        return self.failure is None and self.issued <= n_steps and self.issued < self.done + ahead
-
-    def issue(self) -> None:
-        k = self.issued
-        self.rows[k] = [k * self.grid.step] + [0.0] * (self.width - 1)
-        self.pending[k] = set(self.nodes)
-        self.issued += 1
-
-    def fail(self, failure: NodeFailure, step: int | None = None) -> None:
-        """A node's error (at `step`) replaces a vanished-node failure; the first error stays."""
-        if step is not None and (self.failure is None or self.fail_step > self.grid.n_steps):
-            self.failure, self.fail_step = failure, step
-        elif self.failure is None:
-            self.failure = failure
-        else:
-            return
-        self.fail_by = time.monotonic() + GONE_GRACE_S
-
-    def raise_if_over(self, at_end: bool = False) -> None:
-        if self.failure is not None and (at_end or self.done >= self.fail_step or time.monotonic() > self.fail_by):
-            raise self.failure
-
-    def fill(self, name: str, step: int, values: Sequence[float], slots: Sequence[int]) -> None:
-        self.expect[name] += 1
-        row = self.rows[step]
-        for j, v in zip(slots, values):
-            row[j + 1] = v
-        self.pending[step].discard(name)
-
-    def complete(self) -> list[tuple[int, list[float]]]:
-        """(step, row) of the rows every node has answered, in order, oldest first."""
-        out = []
-        while self.done in self.pending and not self.pending[self.done]:
-            del self.pending[self.done]
-            out.append((self.done, self.rows.pop(self.done)))
-            self.done += 1
-        return out
 
 
 class DistributedMaster:
@@ -539,7 +481,7 @@ class DistributedMaster:
         overlapping the round trips with the nodes' work is safe.  The window
         is capped at the network's minimum delay: within it a node never waits for the
         emulator (with zero delay every step waits for all, as in strict lockstep)."""
-        steps = _Steps(self.grid, len(self.recorder.columns), list(self._links))
+        steps = Steps(self.grid, len(self.recorder.columns), list(self._links))
         deadline = time.monotonic() + self.options.step_timeout
         self._running = True
         while steps.done <= self.n_steps:
@@ -569,7 +511,7 @@ class DistributedMaster:
         steps.raise_if_over(at_end=True)
         return self.steps_done
 
-    def _reply(self, steps: _Steps, name: str, data: bytes) -> bool:
+    def _reply(self, steps: Steps, name: str, data: bytes) -> bool:
         """Take one node's answer (one or more rows, or its error); True when it filled rows."""
         step, status, n = REPLY_HEAD.unpack_from(data)
         if step < steps.expect[name]:   # signed, so a copy of an answer already counted
